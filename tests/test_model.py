@@ -1,0 +1,160 @@
+"""Physics of §2: invariants, derivatives and linearisation."""
+
+import numpy as np
+import pytest
+
+from plant import (
+    RobotParams,
+    Simulator,
+    dynamics,
+    dynamics_dmass,
+    energy,
+    input_power,
+    inputs_to_wheel_torques,
+    linearize_upright,
+    wheel_torques_to_inputs,
+)
+from plant.kernels import rk4_plant
+
+TILTED_MOVING = np.array([0.3, 0.4, -0.2, 0.5, -1.0, 1.5])
+
+
+def _simulate(x0, u, mass, params, dt, n):
+    p = params.as_array()
+    dist = np.zeros((3, 3))
+    x = np.array(x0, dtype=float)
+    xs = [x]
+    for k in range(n):
+        x = rk4_plant(x, np.asarray(u, float), mass, p, dist, k * dt, dt)
+        xs.append(x)
+    return np.array(xs)
+
+
+def test_energy_conserved_without_input(params):
+    xs = _simulate(TILTED_MOVING, [0.0, 0.0], 6.0, params, 1e-3, 2000)
+    e = np.array([energy(x[:3], x[3:], 6.0, params) for x in xs])
+    # the state really moves: pitch changes by more than 0.1 rad, yaw by more than 1 rad
+    assert np.ptp(xs[:, 1]) > 0.1 and np.ptp(xs[:, 2]) > 1.0
+    scale = np.max(np.abs(e))
+    assert np.max(np.abs(e - e[0])) / scale < 1e-8
+
+
+def test_energy_changes_under_wrong_model_sign(params):
+    """Sanity check that the energy test is sensitive: flipping one Coriolis sign breaks it."""
+    x = TILTED_MOVING
+    F, G = dynamics(x[:3], x[3:], 6.0, params)
+    dE = _energy_rate(x, F, params, 6.0)
+    F_bad = F.copy()
+    F_bad[2] = -F_bad[2]
+    assert abs(dE) < 1e-9
+    assert abs(_energy_rate(x, F_bad, params, 6.0)) > 1e-3
+
+
+def _energy_rate(x, qdd, params, mass, h=1e-6):
+    """dE/dt along q' = x[3:], q'' = qdd, by central differences of E."""
+    q, qd = x[:3], x[3:]
+    ep = energy(q + h * qd, qd + h * qdd, mass, params)
+    em = energy(q - h * qd, qd - h * qdd, mass, params)
+    return (ep - em) / (2 * h)
+
+
+@pytest.mark.parametrize("u", [[0.0, 0.0], [2.0, -1.0], [-5.0, 3.0]])
+@pytest.mark.parametrize("mass", [4.6, 6.0, 12.0])
+def test_power_balance_pointwise(params, u, mass):
+    x = TILTED_MOVING
+    F, G = dynamics(x[:3], x[3:], mass, params)
+    qdd = F + G @ np.asarray(u)
+    dE = _energy_rate(x, qdd, params, mass)
+    assert dE == pytest.approx(input_power(x[3:], u, params), rel=1e-6, abs=1e-8)
+
+
+def test_power_balance_integrated_under_constant_input(params):
+    dt, n, u = 1e-3, 1000, np.array([1.5, -0.8])
+    xs = _simulate(TILTED_MOVING, u, 6.0, params, dt, n)
+    e = np.array([energy(x[:3], x[3:], 6.0, params) for x in xs])
+    power = np.array([input_power(x[3:], u, params) for x in xs])
+    work = np.concatenate([[0.0], np.cumsum(0.5 * (power[1:] + power[:-1]) * dt)])
+    # trapezoidal quadrature error O(dt²) dominates; energy change is O(1)
+    assert abs(e[-1] - e[0]) > 0.1
+    assert np.max(np.abs(e - e[0] - work)) < 1e-5 * np.max(np.abs(e - e[0]))
+
+
+@pytest.mark.parametrize("mass", [4.6, 6.0, 30.0])
+def test_rest_is_equilibrium(params, mass):
+    F, G = dynamics(np.zeros(3), np.zeros(3), mass, params)
+    assert np.array_equal(F, np.zeros(3))
+    assert G.shape == (3, 2) and G[0, 1] == 0 and G[1, 1] == 0 and G[2, 0] == 0
+
+
+@pytest.mark.parametrize("mass", np.linspace(4.5, 12.0, 16))
+def test_exactly_one_unstable_real_pitch_pole(params, mass):
+    poles = linearize_upright(mass, params).poles()
+    unstable = poles[poles.real > 1e-9]
+    assert len(unstable) == 1
+    assert abs(unstable[0].imag) == 0.0
+
+
+@pytest.mark.parametrize("mass", [4.7, 6.0, 9.0])
+@pytest.mark.parametrize(
+    "x", [TILTED_MOVING, np.array([0.0, -0.5, 1.0, -0.3, 2.0, -0.7]), np.zeros(6)]
+)
+def test_dynamics_dmass_matches_central_differences(params, mass, x):
+    dF, dG = dynamics_dmass(x[:3], x[3:], mass, params)
+    h = 1e-6
+    Fp, Gp = dynamics(x[:3], x[3:], mass + h, params)
+    Fm, Gm = dynamics(x[:3], x[3:], mass - h, params)
+    np.testing.assert_allclose(dF, (Fp - Fm) / (2 * h), rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(dG, (Gp - Gm) / (2 * h), rtol=1e-6, atol=1e-8)
+
+
+@pytest.mark.parametrize("mass", [4.7, 6.0, 9.0])
+def test_linearisation_matches_finite_differences(params, mass):
+    lin = linearize_upright(mass, params)
+    h = 1e-6
+
+    def f(z, tau):
+        F, G = dynamics(np.array([z[0], z[1], 0.0]), np.array([z[2], z[3], 0.0]), mass, params)
+        acc = F + G @ np.array([tau, 0.0])
+        return np.array([z[2], z[3], acc[0], acc[1]])
+
+    A_fd = np.column_stack([(f(h * e, 0.0) - f(-h * e, 0.0)) / (2 * h) for e in np.eye(4)])
+    B_fd = (f(np.zeros(4), h) - f(np.zeros(4), -h)) / (2 * h)
+    np.testing.assert_allclose(lin.A, A_fd, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(lin.B[:, 0], B_fd, rtol=1e-6, atol=1e-8)
+    G = dynamics(np.zeros(3), np.zeros(3), mass, params)[1]
+    assert (lin.g1, lin.g2) == pytest.approx((G[0, 0], G[1, 0]), rel=1e-12)
+
+
+def test_decoupling_round_trip():
+    rng = np.random.default_rng(3)
+    for tl, tr in rng.normal(size=(20, 2)):
+        u = wheel_torques_to_inputs(tl, tr)
+        assert u == pytest.approx([tl + tr, tr - tl])
+        assert inputs_to_wheel_torques(u) == pytest.approx((tl, tr), abs=1e-15)
+
+
+def test_body_mass_must_exceed_lower_mass(params):
+    with pytest.raises(ValueError, match="mass"):
+        dynamics(np.zeros(3), np.zeros(3), params.m_l, params)
+    with pytest.raises(ValueError, match="mass"):
+        dynamics_dmass(np.zeros(3), np.zeros(3), float("nan"), params)
+
+
+@pytest.mark.parametrize("field", ["m_w", "R", "D", "J_w", "K_w", "m_l", "J_l", "K_l", "l", "g"])
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
+def test_bad_parameter_names_field_and_value(field, bad):
+    with pytest.raises(ValueError, match=rf"{field}.*{bad}"):
+        RobotParams(**{field: bad})
+
+
+def test_plant_step_uses_the_model(params):
+    """One simulator step agrees with a fine Euler integration of dynamics() (RK4 is right)."""
+    sim = Simulator(params, x0=TILTED_MOVING)
+    sim.reset()
+    sim.step([1.0, 0.5])
+    x = TILTED_MOVING.copy()
+    n = 10000
+    for _ in range(n):
+        F, G = dynamics(x[:3], x[3:], 6.0, params)
+        x = x + (1e-3 / n) * np.concatenate([x[3:], F + G @ np.array([1.0, 0.5])])
+    np.testing.assert_allclose(sim.state, x, rtol=0, atol=1e-8)

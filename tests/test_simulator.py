@@ -1,0 +1,147 @@
+"""The common plant interface: timing, delays, sensor noise, dropout, validation (§5, §7)."""
+
+import numpy as np
+import pytest
+
+from plant import Disturbance, MassSchedule, Reference, Simulator
+from plant.kernels import plant_rhs
+
+U_SEQ = np.column_stack([np.sin(np.arange(60) * 0.3), np.cos(np.arange(60) * 0.2)])
+
+
+def _outputs(sim, inputs):
+    ys = [sim.reset(seed=1)]
+    states = [sim.state]
+    for u in inputs:
+        ys.append(sim.step(u))
+        states.append(sim.state)
+    return np.array(ys), np.array(states)
+
+
+@pytest.mark.parametrize("k", [1, 5, 10])
+def test_output_delay_shifts_by_exactly_k_samples(params, k):
+    y0, x0 = _outputs(Simulator(params), U_SEQ)
+    yk, xk = _outputs(Simulator(params, output_delay=k * 1e-3), U_SEQ)
+    np.testing.assert_array_equal(xk, x0)  # the truth is not delayed
+    np.testing.assert_array_equal(yk[k:], y0[:-k])
+    np.testing.assert_array_equal(yk[:k], np.tile(x0[0, :3], (k, 1)))
+
+
+@pytest.mark.parametrize("k", [1, 5, 10])
+def test_input_delay_shifts_by_exactly_k_samples(params, k):
+    _, x_ref = _outputs(Simulator(params), np.vstack([np.zeros((k, 2)), U_SEQ]))
+    sim = Simulator(params, input_delay=k * 1e-3)
+    _, x_del = _outputs(sim, np.vstack([U_SEQ, np.zeros((k, 2))]))
+    np.testing.assert_array_equal(x_del, x_ref)
+
+
+def test_noise_std_matches_power_over_dt(params):
+    dt, power = 1e-3, np.array([1e-8, 4e-8, 2.5e-9])
+    sim = Simulator(params, dt=dt, noise_power=power, x0=np.zeros(6))
+    ys = [sim.reset(seed=7)] + [sim.step([0.0, 0.0]) for _ in range(100_000 - 1)]
+    std = np.std(np.array(ys), axis=0)
+    np.testing.assert_allclose(std, np.sqrt(power / dt), rtol=0.03)
+
+
+def test_noise_is_reproducible_and_seeded(params):
+    def seq(seed):
+        sim = Simulator(params, noise_power=1e-8)
+        return np.array([sim.reset(seed=seed)] + [sim.step([0.1, 0.0]) for _ in range(200)])
+
+    a, b, c = seq(11), seq(11), seq(12)
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a, c)
+
+
+def test_missing_samples_are_nan_and_the_truth_goes_on(params):
+    sim = Simulator(params, missing_samples=[0, 3])
+    ys = [sim.reset()] + [sim.step([0.0, 0.0]) for _ in range(5)]
+    assert np.isnan(ys[0]).all() and np.isnan(ys[3]).all()
+    assert all(np.isfinite(ys[k]).all() for k in (1, 2, 4, 5))
+    assert np.isfinite(sim.state).all()
+
+
+def test_dropout_rate_is_seeded_and_about_right(params):
+    sim = Simulator(params, dropout_rate=0.2, x0=np.zeros(6))
+    ys = np.array([sim.reset(seed=5)] + [sim.step([0.0, 0.0]) for _ in range(9999)])
+    frac = np.isnan(ys[:, 0]).mean()
+    assert 0.18 < frac < 0.22
+
+
+def test_mass_schedule_steps_at_the_given_time(params):
+    sim = Simulator(params, mass=MassSchedule(6.0, ((0.01, 8.0),)))
+    sim.reset()
+    masses = []
+    for _ in range(20):
+        masses.append(sim.mass)
+        sim.step([0.0, 0.0])
+    assert masses[:10] == [6.0] * 10 and masses[10:] == [8.0] * 10
+
+
+def test_disturbance_enters_the_accelerations(params):
+    d = Disturbance(amplitude=(0.1, 0.2, 0.3), frequency=(1.0, 0.0, 2.0), phase=(0.0, 1.0, 0.0))
+    x, u, p = np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6]), np.array([1.0, -1.0]), params.as_array()
+    for t in (0.0, 0.7, 3.0):
+        with_d = plant_rhs(x, u, 6.0, p, d.as_array(), t)
+        without = plant_rhs(x, u, 6.0, p, Disturbance().as_array(), t)
+        expected = [0.1 * np.sin(t), 0.2 * np.sin(1.0), 0.3 * np.sin(2 * t)]
+        np.testing.assert_allclose(with_d - without, np.r_[0, 0, 0, expected], atol=1e-15)
+        np.testing.assert_allclose(d(t), expected, atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"dt": 0.0}, "dt"),
+        ({"dt": -1e-3}, "dt"),
+        ({"input_delay": 1.5e-3}, "input_delay"),
+        ({"output_delay": -1e-3}, "output_delay"),
+        ({"noise_power": -1e-8}, "noise_power"),
+        ({"noise_power": float("nan")}, "noise_power"),
+        ({"mass": 3.0}, "mass"),
+        ({"mass": MassSchedule(6.0, ((5.0, 8.0), (2.0, 9.0)))}, "mass.steps"),
+        ({"x0": [0.0] * 5}, "x0"),
+        ({"dropout_rate": 1.0}, "dropout_rate"),
+        ({"missing_samples": [-1]}, "missing_samples"),
+    ],
+)
+def test_bad_simulator_options_name_the_field(params, kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        Simulator(params, **kwargs)
+
+
+def test_step_rejects_bad_input(params):
+    sim = Simulator(params)
+    with pytest.raises(ValueError, match="u must be"):
+        sim.step([np.nan, 0.0])
+
+
+def test_reference_profile_and_derivatives():
+    ref = Reference()
+    t = np.arange(0, 20, 1e-3)
+    q, qd, qdd = ref.at(t)
+    assert q[-1, 0] == pytest.approx(ref.distance, abs=1e-6)
+    assert q[-1, 2] == pytest.approx(ref.yaw_step, abs=1e-6)
+    assert np.all(q[:, 1] == 0)
+    assert np.max(qd[:, 0]) == pytest.approx(ref.speed, rel=1e-3)
+    # derivatives agree with finite differences of the positions
+    np.testing.assert_allclose(np.gradient(q[:, 0], t), qd[:, 0], atol=1e-5)
+    np.testing.assert_allclose(np.gradient(qd[:, 0], t), qdd[:, 0], atol=1e-4)
+    smooth = np.abs(t - ref.yaw_time) > 2e-3  # q_r'' of a filtered step jumps at the step
+    np.testing.assert_allclose(np.gradient(q[:, 2], t)[smooth], qd[smooth, 2], atol=2e-5)
+    np.testing.assert_allclose(np.gradient(qd[:, 2], t)[smooth], qdd[smooth, 2], atol=1e-3)
+    assert q[int(0.999 / 1e-3), 0] == 0.0 and q[int(3.999 / 1e-3), 2] == 0.0
+
+
+def test_reference_generator_matches_vectorised(params):
+    ref = Reference(speed=0.3, cruise_time=2.0)
+    gen = list(ref.samples(0.01, 500))
+    q, qd, qdd = ref.at(np.arange(500) * 0.01)
+    np.testing.assert_array_equal(np.array([g[0] for g in gen]), q)
+    np.testing.assert_array_equal(np.array([g[2] for g in gen]), qdd)
+
+
+@pytest.mark.parametrize("field", ["accel_time", "filter_tau", "start", "cruise_time"])
+def test_reference_rejects_bad_profile(field):
+    with pytest.raises(ValueError, match=field):
+        Reference(**{field: -1.0})
