@@ -1,0 +1,1 @@
+"""Closed-loop benchmark: controller, cases, runner, metrics and the command-line interface."""

@@ -1,0 +1,243 @@
+"""Benchmark cases of model.md §7 as TOML data files, loaded with validation.
+
+A case file ``NAME.toml`` (the file stem is the case name) holds::
+
+    description = "..."
+    horizon = 20.0                 # s
+    dt = 0.001                     # s
+    x0 = [0.0, 0.05, 0.0, 0.0, 0.0, 0.0]
+    initial_mass_estimate = 5.0    # rhô(0) given to every estimator, kg
+    [mass]        initial = 6.0, steps = [[t, M], ...]
+    [disturbance] amplitude, frequency, phase = [3 floats each]
+    [sensor]      noise_power (float or 3), output_delay (s), dropout_rate, missing_samples
+    [actuator]    input_delay (s)
+    [reference]   speed, accel_time, cruise_time, start, yaw_step, yaw_time, filter_tau
+
+Every key is optional (defaults: the ``nominal`` case); an unknown key, a wrong type or an
+out-of-range value raises :class:`CaseError` naming the file, the key and the value.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from plant import DEFAULT_X0, Disturbance, MassSchedule, Reference, RobotParams, Simulator
+
+CASES_DIR = Path(__file__).with_name("cases")
+
+
+class CaseError(ValueError):
+    """A case file that cannot be used: the message names the file, the key and the value."""
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _vector(n: int):
+    def check(v: Any) -> bool:
+        return isinstance(v, list) and len(v) == n and all(_number(x) for x in v)
+    return check
+
+
+def _float_or_vector3(v: Any) -> bool:
+    return _number(v) or _vector(3)(v)
+
+
+def _steps(v: Any) -> bool:
+    return isinstance(v, list) and all(_vector(2)(s) for s in v)
+
+
+def _ints(v: Any) -> bool:
+    return isinstance(v, list) and all(isinstance(i, int) and not isinstance(i, bool) for i in v)
+
+
+# key -> (check, description of what is expected)
+_TOP: dict[str, tuple[Any, str]] = {
+    "description": (lambda v: isinstance(v, str), "a string"),
+    "horizon": (lambda v: _number(v) and v > 0, "a number > 0 (s)"),
+    "dt": (lambda v: _number(v) and v > 0, "a number > 0 (s)"),
+    "x0": (_vector(6), "a list of 6 numbers"),
+    "initial_mass_estimate": (lambda v: _number(v) and v > 0, "a number > 0 (kg)"),
+}
+_SECTIONS: dict[str, dict[str, tuple[Any, str]]] = {
+    "mass": {
+        "initial": (lambda v: _number(v) and v > 0, "a number > 0 (kg)"),
+        "steps": (_steps, "a list of [time, mass] pairs"),
+    },
+    "disturbance": {
+        k: (_vector(3), "a list of 3 numbers") for k in ("amplitude", "frequency", "phase")
+    },
+    "sensor": {
+        "noise_power": (lambda v: _float_or_vector3(v) and np.all(np.asarray(v) >= 0),
+                        "a number >= 0 or a list of 3"),
+        "output_delay": (lambda v: _number(v) and v >= 0, "a number >= 0 (s)"),
+        "dropout_rate": (lambda v: _number(v) and 0 <= v < 1, "a number in [0, 1)"),
+        "missing_samples": (lambda v: _ints(v) and all(i >= 0 for i in v),
+                            "a list of sample indices >= 0"),
+    },
+    "actuator": {
+        "input_delay": (lambda v: _number(v) and v >= 0, "a number >= 0 (s)"),
+    },
+    "reference": {
+        k: (_number, "a number")
+        for k in ("speed", "accel_time", "cruise_time", "start", "yaw_step", "yaw_time",
+                  "filter_tau")
+    },
+}
+
+
+@dataclass(frozen=True)
+class Case:
+    """One benchmark case (§7): plant options, reference and horizon."""
+
+    name: str
+    description: str = ""
+    horizon: float = 20.0
+    dt: float = 1e-3
+    x0: tuple[float, ...] = DEFAULT_X0
+    initial_mass_estimate: float = 5.0
+    mass: MassSchedule = field(default_factory=MassSchedule)
+    disturbance: Disturbance = field(default_factory=Disturbance)
+    noise_power: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    output_delay: float = 0.0
+    input_delay: float = 0.0
+    dropout_rate: float = 0.0
+    missing_samples: tuple[int, ...] = ()
+    reference: Reference = field(default_factory=Reference)
+    params: RobotParams = field(default_factory=RobotParams)
+    source: str = ""
+
+    @property
+    def n_steps(self) -> int:
+        """Number of samples after ``t_0``: ``horizon / dt``."""
+        return int(round(self.horizon / self.dt))
+
+    @property
+    def stochastic(self) -> bool:
+        """True when seeds change the run (noise or random dropout)."""
+        return any(p > 0 for p in self.noise_power) or self.dropout_rate > 0
+
+    def simulator(self) -> Simulator:
+        """Build the plant of this case (§2, §7)."""
+        return Simulator(
+            self.params,
+            dt=self.dt,
+            x0=self.x0,
+            mass=self.mass,
+            disturbance=self.disturbance,
+            input_delay=self.input_delay,
+            output_delay=self.output_delay,
+            noise_power=self.noise_power,
+            missing_samples=self.missing_samples,
+            dropout_rate=self.dropout_rate,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain description of the case for manifests and reports."""
+        return {
+            "name": self.name, "description": self.description, "horizon": self.horizon,
+            "dt": self.dt, "x0": list(self.x0),
+            "initial_mass_estimate": self.initial_mass_estimate,
+            "mass": {"initial": self.mass.initial, "steps": [list(s) for s in self.mass.steps]},
+            "disturbance": {"amplitude": list(self.disturbance.amplitude),
+                            "frequency": list(self.disturbance.frequency),
+                            "phase": list(self.disturbance.phase)},
+            "noise_power": list(self.noise_power), "output_delay": self.output_delay,
+            "input_delay": self.input_delay, "dropout_rate": self.dropout_rate,
+        }
+
+
+def _check_table(where: str, table: dict[str, Any], schema: dict[str, tuple[Any, str]],
+                 prefix: str = "") -> None:
+    for key, value in table.items():
+        full = f"{prefix}{key}"
+        if key not in schema:
+            raise CaseError(f"{where}: unknown key {full!r} (value {value!r}); "
+                            f"valid keys: {sorted(prefix + k for k in schema)}")
+        check, expected = schema[key]
+        if not check(value):
+            raise CaseError(f"{where}: key {full!r} must be {expected}, got {value!r}")
+
+
+def case_from_dict(data: dict[str, Any], name: str, where: str = "<dict>") -> Case:
+    """Validate a parsed case table and build the :class:`Case` (errors name ``where``)."""
+    top = {k: v for k, v in data.items() if k not in _SECTIONS}
+    _check_table(where, top, _TOP)
+    for section in _SECTIONS:
+        if section in data and not isinstance(data[section], dict):
+            raise CaseError(f"{where}: key {section!r} must be a table, got {data[section]!r}")
+        _check_table(where, data.get(section, {}), _SECTIONS[section], prefix=f"{section}.")
+    mass = data.get("mass", {})
+    dist = data.get("disturbance", {})
+    sensor = data.get("sensor", {})
+    power = sensor.get("noise_power", 0.0)
+    kwargs: dict[str, Any] = {
+        "name": name,
+        "description": top.get("description", ""),
+        "horizon": float(top.get("horizon", 20.0)),
+        "dt": float(top.get("dt", 1e-3)),
+        "x0": tuple(float(v) for v in top.get("x0", DEFAULT_X0)),
+        "initial_mass_estimate": float(top.get("initial_mass_estimate", 5.0)),
+        "mass": MassSchedule(float(mass.get("initial", 6.0)),
+                             tuple((float(t), float(m)) for t, m in mass.get("steps", []))),
+        "disturbance": Disturbance(
+            tuple(float(v) for v in dist.get("amplitude", (0.0, 0.0, 0.0))),
+            tuple(float(v) for v in dist.get("frequency", (0.0, 0.0, 0.0))),
+            tuple(float(v) for v in dist.get("phase", (0.0, 0.0, 0.0))),
+        ),
+        "noise_power": tuple(float(v) for v in np.broadcast_to(np.asarray(power, float), (3,))),
+        "output_delay": float(sensor.get("output_delay", 0.0)),
+        "dropout_rate": float(sensor.get("dropout_rate", 0.0)),
+        "missing_samples": tuple(int(i) for i in sensor.get("missing_samples", [])),
+        "input_delay": float(data.get("actuator", {}).get("input_delay", 0.0)),
+        "source": where,
+    }
+    try:
+        kwargs["reference"] = Reference(**data.get("reference", {}))
+    except ValueError as exc:
+        raise CaseError(f"{where}: {exc}") from None
+    case = Case(**kwargs)
+    # the plant validates the rest (delays in whole samples, masses above m_l, ...)
+    try:
+        case.simulator()
+        case.params.check_mass(case.initial_mass_estimate, "initial_mass_estimate")
+    except ValueError as exc:
+        raise CaseError(f"{where}: {exc}") from None
+    if abs(case.n_steps * case.dt - case.horizon) > 1e-9 * case.horizon:
+        raise CaseError(f"{where}: key 'horizon' must be a whole number of dt = {case.dt}, "
+                        f"got {case.horizon!r}")
+    return case
+
+
+def load_case(path: str | Path) -> Case:
+    """Load and validate a case file."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise CaseError(f"{path}: no such case file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise CaseError(f"{path}: not valid TOML: {exc}") from None
+    return case_from_dict(data, path.stem, str(path))
+
+
+def case_names(directory: Path = CASES_DIR) -> list[str]:
+    """Names of the built-in cases."""
+    return sorted(p.stem for p in directory.glob("*.toml"))
+
+
+def get_case(name_or_path: str) -> Case:
+    """A built-in case by name, or a case file by path."""
+    if name_or_path.endswith(".toml") or "/" in name_or_path:
+        return load_case(name_or_path)
+    path = CASES_DIR / f"{name_or_path}.toml"
+    if not path.exists():
+        raise CaseError(f"unknown case {name_or_path!r}; valid names: {case_names()}")
+    return load_case(path)

@@ -1,0 +1,136 @@
+"""The paper's high-gain tracking controller with LQR-designed or isotropic gains (model.md §4).
+
+``u = G⁺(X̂1, rhô) (q_r'' - F(X̂1, X̂2, rhô) - Kp e1 - Kd e2)``, ``e1 = X̂1 - q_r``,
+``e2 = X̂2 - q_r'``, ``G⁺ = (GᵀG)⁻¹Gᵀ``, torques saturated.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+import scipy.linalg
+
+from plant import RobotParams, linearize_upright
+from plant._jit import jit
+from plant.kernels import fg
+
+GainsName = Literal["lqr", "isotropic"]
+GAINS: tuple[str, ...] = ("lqr", "isotropic")
+
+
+@jit
+def control_law(xh, rho, q_r, qd_r, qdd_r, kp, kd, p, u_max):
+    """The §4 law for diagonal gains ``kp``, ``kd`` (3,), saturated at ``± u_max``; returns (2,)."""
+    f1, f2, f3, g11, g21, g32 = fg(xh[1], xh[3], xh[4], xh[5], rho, p)
+    v0 = qdd_r[0] - f1 - kp[0] * (xh[0] - q_r[0]) - kd[0] * (xh[3] - qd_r[0])
+    v1 = qdd_r[1] - f2 - kp[1] * (xh[1] - q_r[1]) - kd[1] * (xh[4] - qd_r[1])
+    v2 = qdd_r[2] - f3 - kp[2] * (xh[2] - q_r[2]) - kd[2] * (xh[5] - qd_r[2])
+    u = np.empty(2)
+    # G = [[g11, 0], [g21, 0], [0, g32]]: GᵀG is diagonal and G⁺ is written out
+    u[0] = (g11 * v0 + g21 * v1) / (g11 * g11 + g21 * g21)
+    u[1] = v2 / g32
+    for i in range(2):
+        u[i] = min(max(u[i], -u_max), u_max)
+    return u
+
+
+def lqr_gains(
+    mass: float,
+    params: RobotParams,
+    q_weights: tuple[float, float, float, float] = (10.0, 50.0, 1.0, 1.0),
+    r_weight: float = 0.1,
+    yaw_gains: tuple[float, float] = (16.0, 8.0),
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sign-aware diagonal ``Kp``, ``Kd`` from an LQR on the upright (x, psi) linearisation (§4).
+
+    ``k = LQR(A4, b4, Q, R)`` on ``z = [e_x, psi, e_x', psi']`` is mapped into the G⁺ law by
+    ``Kp_x = k1 |g|²/g1``, ``Kp_psi = (k2 |g|² - g1 a1 - g2 a2)/g2``, ``Kd_x = k3 |g|²/g1``,
+    ``Kd_psi = k4 |g|²/g2``; yaw gets ``Kp_delta, Kd_delta = yaw_gains``.
+    """
+    lin = linearize_upright(mass, params)
+    Q = np.diag(q_weights)
+    R = np.array([[r_weight]])
+    P = scipy.linalg.solve_continuous_are(lin.A, lin.B, Q, R)
+    k = (np.linalg.solve(R, lin.B.T @ P)).ravel()
+    g1, g2, a1, a2 = lin.g1, lin.g2, lin.a1, lin.a2
+    gn = g1 * g1 + g2 * g2
+    kp = np.array([k[0] * gn / g1, (k[1] * gn - g1 * a1 - g2 * a2) / g2, yaw_gains[0]])
+    kd = np.array([k[2] * gn / g1, k[3] * gn / g2, yaw_gains[1]])
+    return kp, kd
+
+
+def isotropic_gains(lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's literal gains ``Kp = λ² I``, ``Kd = 2 λ I`` (§4): they do not stabilise."""
+    return np.full(3, lam * lam), np.full(3, 2.0 * lam)
+
+
+class TrackingController:
+    """The §4 tracking controller, fed by an estimate of the state and the mass.
+
+    Parameters
+    ----------
+    params : RobotParams
+        Known robot parameters.
+    gains : {"lqr", "isotropic"}
+        ``"lqr"`` (default): gains re-designed at the current mass estimate, cached on a grid of
+        ``mass_grid`` kg. ``"isotropic"``: the paper's ``Kp = λ² I``, ``Kd = 2λ I``.
+    lam : float
+        λ of the isotropic gains (1/s).
+    torque_limit : float
+        Saturation of ``tau_psi`` and ``tau_delta`` (N m).
+    mass_grid : float
+        Grid step of the LQR gain cache (kg).
+    """
+
+    def __init__(
+        self,
+        params: RobotParams,
+        gains: GainsName = "lqr",
+        *,
+        lam: float = 5.0,
+        torque_limit: float = 50.0,
+        mass_grid: float = 0.05,
+    ) -> None:
+        if gains not in GAINS:
+            raise ValueError(f"unknown controller gains {gains!r}; valid: {list(GAINS)}")
+        for name, value in (("lam", lam), ("torque_limit", torque_limit),
+                            ("mass_grid", mass_grid)):
+            if not math.isfinite(value) or value <= 0:
+                raise ValueError(f"controller {name} must be finite and > 0, got {value!r}")
+        self.params = params
+        self.gains = gains
+        self.lam = float(lam)
+        self.torque_limit = float(torque_limit)
+        self.mass_grid = float(mass_grid)
+        self._p = params.as_array()
+        self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._iso = isotropic_gains(self.lam)
+
+    def clip_mass(self, mass: float) -> float:
+        """The mass the law uses: the estimate clipped to the admissible range of §1."""
+        return min(max(float(mass), self.params.mass_min), self.params.mass_max)
+
+    def gains_at(self, mass: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(Kp, Kd)`` in force for the mass estimate ``mass``."""
+        if self.gains == "isotropic":
+            return self._iso
+        key = round(self.clip_mass(mass) / self.mass_grid)
+        if key not in self._cache:
+            grid_mass = self.clip_mass(key * self.mass_grid)
+            self._cache[key] = lqr_gains(grid_mass, self.params)
+        return self._cache[key]
+
+    def __call__(
+        self,
+        state: np.ndarray,
+        mass: float,
+        q_r: np.ndarray,
+        qd_r: np.ndarray,
+        qdd_r: np.ndarray,
+    ) -> np.ndarray:
+        """Return ``u = [tau_psi, tau_delta]`` for the estimate ``(state, mass)`` and reference."""
+        mass = self.clip_mass(mass)
+        kp, kd = self.gains_at(mass)
+        return control_law(state, mass, q_r, qd_r, qdd_r, kp, kd, self._p, self.torque_limit)

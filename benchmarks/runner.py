@@ -1,0 +1,229 @@
+"""The closed-loop runner: plant + reference + estimators + controller (model.md §6, §8).
+
+One pass simulates one (case, seed). In ``closed`` mode one estimator feeds the controller;
+in ``shadow`` mode the controller runs on the oracle and every estimator observes the very same
+measurement and input stream (§6). A diverging run (|psi| > 1 rad or a non-finite value) ends
+with status ``diverged`` and its time; an exception inside an estimator ends that estimator's
+run with status ``error`` and the message. Neither aborts a batch.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+import estimators
+from benchmarks.cases import Case
+from benchmarks.controller import TrackingController
+from estimators.base import Estimate, Estimator, EstimatorSetup
+from estimators.oracle import Oracle
+
+Mode = Literal["closed", "shadow"]
+MODES: tuple[str, ...] = ("closed", "shadow")
+#: §8: a run diverges when |psi| exceeds this (rad) or a value is not finite.
+PSI_DIVERGED = 1.0
+
+
+@dataclass(frozen=True)
+class EstimatorSpec:
+    """An estimator as a benchmark row: a label, a registry name and options."""
+
+    label: str
+    name: str
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    def build(self, setup: EstimatorSetup) -> Estimator:
+        """Instantiate the estimator for ``setup`` (errors name the label)."""
+        try:
+            return estimators.make(self.name, setup, **dict(self.options))
+        except ValueError as exc:
+            raise ValueError(f"estimator {self.label!r}: {exc}") from None
+
+
+@dataclass
+class RunResult:
+    """The outcome of one (case, estimator, seed, mode) run: status and time series."""
+
+    case: str
+    estimator: str
+    seed: int
+    mode: str
+    status: str = "ok"
+    message: str = ""
+    t_end: float = float("nan")
+    series: dict[str, np.ndarray] = field(default_factory=dict)
+    update_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    nan_samples: int = 0
+
+
+class _Track:
+    """Preallocated time series of one estimator."""
+
+    def __init__(self, n: int, with_cov: bool) -> None:
+        self.x_hat = np.full((n, 6), np.nan)
+        self.mass_hat = np.full(n, np.nan)
+        self.update_s = np.full(n - 1, np.nan)
+        self.cov_diag = np.full((n, 7), np.nan) if with_cov else None
+        self.nees = np.full(n, np.nan) if with_cov else None
+        self.status = "ok"
+        self.message = ""
+        self.stop: int | None = None  # first sample index not recorded
+
+    def record(self, k: int, est: Estimate, truth_x: np.ndarray, truth_m: float) -> None:
+        self.x_hat[k] = est.state
+        self.mass_hat[k] = est.mass
+        if est.covariance is not None and self.cov_diag is not None:
+            P = est.covariance
+            self.cov_diag[k] = np.diag(P)
+            err = np.concatenate([est.state - truth_x, [est.mass - truth_m]])
+            try:
+                self.nees[k] = float(err @ np.linalg.solve(P, err))
+            except np.linalg.LinAlgError:
+                self.nees[k] = np.nan
+
+
+def seed_sequence(root_seed: int, seed: int) -> np.random.SeedSequence:
+    """The noise stream of one (case, seed), shared by every estimator (§6)."""
+    return np.random.SeedSequence([int(root_seed), int(seed)])
+
+
+def _finite(est: Estimate) -> bool:
+    return bool(np.all(np.isfinite(est.state)) and np.isfinite(est.mass))
+
+
+def simulate(
+    case: Case,
+    specs: Sequence[EstimatorSpec],
+    *,
+    seed: int = 0,
+    mode: Mode = "closed",
+    gains: str = "lqr",
+    root_seed: int = 0,
+    controller_options: Mapping[str, Any] | None = None,
+) -> list[RunResult]:
+    """Run ``specs`` on ``case`` for one ``seed`` and return one :class:`RunResult` each.
+
+    ``closed`` mode takes exactly one spec, which feeds the controller; ``shadow`` mode drives
+    the plant with the oracle and feeds every spec the identical stream (§6).
+    """
+    if mode not in MODES:
+        raise ValueError(f"unknown mode {mode!r}; valid: {list(MODES)}")
+    if mode == "closed" and len(specs) != 1:
+        raise ValueError(f"closed mode runs one estimator at a time, got {len(specs)}")
+    labels = [s.label for s in specs]
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"estimator labels must be unique, got {labels}")
+    sim = case.simulator()
+    setup = EstimatorSetup(case.params, case.dt, case.initial_mass_estimate,
+                           np.asarray(case.noise_power))
+    controller = TrackingController(case.params, gains, **dict(controller_options or {}))
+
+    def truth() -> tuple[np.ndarray, float]:
+        return sim.state, sim.mass
+
+    ests: dict[str, Estimator] = {}
+    for spec in specs:
+        est = spec.build(setup)
+        if isinstance(est, Oracle):
+            est.bind(truth)
+        ests[spec.label] = est
+    driver: Estimator
+    if mode == "shadow":
+        driver = estimators.make("oracle", setup)
+        driver.bind(truth)  # type: ignore[attr-defined]
+    else:
+        driver = ests[labels[0]]
+
+    n = case.n_steps + 1
+    t = np.arange(n) * case.dt
+    q_r, qd_r, qdd_r = case.reference.at(t)
+    x = np.full((n, 6), np.nan)
+    mass = np.full(n, np.nan)
+    u = np.full((n, 2), np.nan)
+    y_log = np.full((n, 3), np.nan)
+    tracks = {lab: _Track(n, True) for lab in labels}
+    plant_status, plant_message, stop = "ok", "", n
+
+    y = sim.reset(seed_sequence(root_seed, seed))
+    current: dict[str, Estimate] = {}
+    for lab, est in ests.items():
+        _guarded(tracks[lab], 0, lambda est=est: est.reset(y), current, lab)
+    drv_est = current.get(labels[0]) if mode == "closed" else driver.reset(y)
+
+    for k in range(n):
+        x[k] = sim.state
+        mass[k] = sim.mass
+        y_log[k] = y
+        for lab in labels:
+            if tracks[lab].stop is None and lab in current:
+                tracks[lab].record(k, current[lab], x[k], mass[k])
+                if not _finite(current[lab]):
+                    _end(tracks[lab], k, "diverged", f"non-finite estimate at t = {t[k]:.3f} s")
+        if not np.all(np.isfinite(x[k])) or abs(x[k, 1]) > PSI_DIVERGED:
+            plant_status = "diverged"
+            plant_message = f"|psi| > {PSI_DIVERGED} rad or non-finite state at t = {t[k]:.3f} s"
+            stop = k + 1
+            break
+        if mode == "closed":
+            if tracks[labels[0]].stop is not None:
+                stop = k + 1
+                break
+            drv_est = current[labels[0]]
+        elif k > 0:
+            drv_est = driver.update(t[k], y, u[k - 1])
+        u[k] = controller(drv_est.state, drv_est.mass, q_r[k], qd_r[k], qdd_r[k])
+        if k == n - 1:
+            break
+        y = sim.step(u[k])
+        for lab, est in ests.items():
+            tr = tracks[lab]
+            if tr.stop is not None:
+                continue
+            t0 = time.perf_counter_ns()
+            ok = _guarded(tr, k + 1, lambda est=est: est.update(t[k + 1], y, u[k]), current, lab)
+            if ok:
+                tr.update_s[k] = (time.perf_counter_ns() - t0) * 1e-9
+
+    results = []
+    for lab in labels:
+        tr = tracks[lab]
+        end = min(stop, tr.stop if tr.stop is not None else n)
+        status, message = tr.status, tr.message
+        if status == "ok" and plant_status != "ok":
+            status, message = plant_status, plant_message
+        series = {
+            "t": t[:end], "x": x[:end], "mass": mass[:end], "u": u[:end], "y": y_log[:end],
+            "x_hat": tr.x_hat[:end], "mass_hat": tr.mass_hat[:end],
+            "q_r": q_r[:end], "qd_r": qd_r[:end], "qdd_r": qdd_r[:end],
+        }
+        if tr.nees is not None and np.any(np.isfinite(tr.nees[:end])):
+            series["nees"] = tr.nees[:end]
+            series["cov_diag"] = tr.cov_diag[:end]
+        results.append(RunResult(
+            case=case.name, estimator=lab, seed=int(seed), mode=mode, status=status,
+            message=message, t_end=float(t[end - 1]) if end else 0.0, series=series,
+            update_s=tr.update_s[: max(end - 1, 0)], nan_samples=ests[lab].nan_samples,
+        ))
+    return results
+
+
+def _end(track: _Track, k: int, status: str, message: str) -> None:
+    if track.stop is None:
+        track.status, track.message, track.stop = status, message, k + (status == "diverged")
+
+
+def _guarded(track: _Track, k: int, call: Any, current: dict[str, Estimate], lab: str) -> bool:
+    """Call the estimator; an exception ends its run with status ``error`` and the message."""
+    try:
+        est = call()
+    except Exception as exc:  # noqa: BLE001 - any estimator failure is recorded, not raised
+        last = traceback.extract_tb(exc.__traceback__)[-1]
+        _end(track, k, "error", f"{type(exc).__name__}: {exc} ({last.filename}:{last.lineno})")
+        return False
+    current[lab] = est
+    return True

@@ -1,0 +1,8 @@
+"""Estimators of the suite behind one interface, and their registry (model.md §5)."""
+
+from estimators import ahgo, hgo, oracle  # noqa: F401  (registration)
+from estimators.base import Estimate, Estimator, EstimatorSetup
+from estimators.registry import describe, get, make, names, register
+
+__all__ = ["Estimate", "Estimator", "EstimatorSetup", "describe", "get", "make", "names",
+           "register"]

@@ -1,0 +1,79 @@
+"""The paper's adaptive high-gain observer, AHGO (model.md §5.1; Farza et al. 2009)."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from estimators.base import Estimate, Estimator, EstimatorSetup
+from estimators.highgain import HIGH_GAIN_OPTIONS, high_gain_config, initial_mass, initial_state
+from estimators.kernels import ahgo_step
+from estimators.registry import register
+
+
+@register
+class AdaptiveHighGainObserver(Estimator):
+    r"""Joint estimation of the velocities and the body mass (§5.1).
+
+    .. math::
+
+        \dot{\hat X} &= A \hat X + \varphi_s(u, \hat X, \hat\rho)
+            + \theta \Delta_\theta^{-1} (K + \Lambda S^{-1} \Lambda^T C^T)(y - C \hat X) \\
+        \dot\Lambda &= \theta (A - K C) \Lambda
+            + \Delta_\theta \, \partial\varphi_s / \partial\rho \\
+        \dot S &= -\theta \mu S + \theta \Lambda^T C^T C \Lambda \\
+        \dot{\hat\rho} &= \theta S^{-1} \Lambda^T C^T (y - C \hat X)
+
+    with ``Δθ = diag(I, I/θ)``, ``K = [K1 I; K2 I]``, ``φ_s`` the Lipschitz prolongation
+    (saturated pitch and velocities, mass clipped), ``rhô'`` projected to zero at the mass
+    bounds. Each update integrates ``[t_{k-1}, t_k]`` with one RK4 step, ``u_{k-1}`` and the
+    newest sample ``y_k`` held (§5 timing contract). ``S`` is never floored: only the division
+    is guarded. A missing (NaN) sample turns the injection off for that step.
+
+    Options: ``theta`` (10), ``mu`` (1), ``K1`` (2), ``K2`` (1), ``S0`` (1), ``psi_sat`` (0.6 rad),
+    ``vel_sat`` (5), ``mass0`` (the case's ``rhô(0)``).
+    """
+
+    name: ClassVar[str] = "ahgo"
+    summary: ClassVar[str] = "adaptive high-gain observer of the paper (§5.1), mass estimated"
+    OPTIONS: ClassVar[dict[str, Any]] = {**HIGH_GAIN_OPTIONS, "mu": 1.0, "S0": 1.0}
+
+    def __init__(self, setup: EstimatorSetup, **options: Any) -> None:
+        super().__init__(setup, **options)
+        mu = self._option_float("mu", 0.0)
+        self._cfg = high_gain_config(self, mu)
+        self._s0 = self._option_float("S0", 0.0)
+        self._mass0 = initial_mass(self)
+        self._p = setup.params.as_array()
+        self._z = np.zeros(14)
+
+    def reset(self, y0: np.ndarray) -> Estimate:
+        """``X̂(0) = [y_0; 0]``, ``Λ(0) = 0``, ``S(0) = S0``, ``rhô(0) = mass0`` (§5.1)."""
+        self.nan_samples = 0
+        y, ok = self._measurement(y0)
+        self._z = np.zeros(14)
+        self._z[:6] = initial_state(y, ok)
+        self._z[12] = self._s0
+        self._z[13] = self._mass0
+        return self._estimate()
+
+    def update(self, t: float, y: np.ndarray, u_prev: np.ndarray) -> Estimate:
+        """One RK4 step of §5.1 over ``[t - dt, t]``."""
+        y, ok = self._measurement(y)
+        self._z = ahgo_step(self._z, y, np.asarray(u_prev, dtype=np.float64), self._cfg,
+                            self._p, self.setup.dt, ok)
+        return self._estimate()
+
+    def _estimate(self) -> Estimate:
+        return Estimate(state=self._z[:6].copy(), mass=float(self._z[13]))
+
+    @property
+    def sensitivity(self) -> np.ndarray:
+        """``Λ`` (6,), the sensitivity of the state estimate to the mass."""
+        return self._z[6:12].copy()
+
+    @property
+    def excitation(self) -> float:
+        """``S``, the excitation (information) of the mass."""
+        return float(self._z[12])

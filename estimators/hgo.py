@@ -1,0 +1,51 @@
+"""Standard high-gain observer with the mass fixed at its nominal value (model.md §5.2)."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from estimators.base import Estimate, Estimator, EstimatorSetup
+from estimators.highgain import HIGH_GAIN_OPTIONS, high_gain_config, initial_mass, initial_state
+from estimators.kernels import hgo_step
+from estimators.registry import register
+
+
+@register
+class HighGainObserver(Estimator):
+    r"""High-gain observer of §5.2: §5.1 without ``Λ``, ``S`` and adaptation.
+
+    .. math::
+
+        \dot{\hat X} = A \hat X + \varphi_s(u, \hat X, \rho_0)
+            + \theta \Delta_\theta^{-1} K (y - C \hat X)
+
+    The mass stays at ``rho_0 = mass0`` (the case's nominal, wrong, guess). Options as the
+    AHGO's without ``mu`` and ``S0``.
+    """
+
+    name: ClassVar[str] = "hgo"
+    summary: ClassVar[str] = "standard high-gain observer (§5.2), mass fixed at rhô(0)"
+    OPTIONS: ClassVar[dict[str, Any]] = dict(HIGH_GAIN_OPTIONS)
+
+    def __init__(self, setup: EstimatorSetup, **options: Any) -> None:
+        super().__init__(setup, **options)
+        self._cfg = high_gain_config(self)
+        self._mass = initial_mass(self)
+        self._p = setup.params.as_array()
+        self._x = np.zeros(6)
+
+    def reset(self, y0: np.ndarray) -> Estimate:
+        """``X̂(0) = [y_0; 0]``."""
+        self.nan_samples = 0
+        y, ok = self._measurement(y0)
+        self._x = initial_state(y, ok)
+        return Estimate(state=self._x.copy(), mass=self._mass)
+
+    def update(self, t: float, y: np.ndarray, u_prev: np.ndarray) -> Estimate:
+        """One RK4 step over ``[t - dt, t]`` with ``y_k`` and ``u_{k-1}`` held."""
+        y, ok = self._measurement(y)
+        self._x = hgo_step(self._x, y, np.asarray(u_prev, dtype=np.float64), self._mass,
+                           self._cfg, self._p, self.setup.dt, ok)
+        return Estimate(state=self._x.copy(), mass=self._mass)
