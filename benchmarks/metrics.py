@@ -52,7 +52,7 @@ def compute_metrics(run: RunResult) -> dict[str, float]:
     """All §8 metrics of one run; NaN where a metric has no samples (a short diverged run)."""
     s = run.series
     t, x, x_hat = s["t"], s["x"], s["x_hat"]
-    q_r, qd_r = s["q_r"], s["qd_r"]
+    q_r = s["q_r"]
     m, m_hat, u = s["mass"], s["mass_hat"], s["u"]
     e_track = x[:, :3] - q_r
     vel = t >= VEL_FROM

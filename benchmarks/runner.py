@@ -152,7 +152,7 @@ def simulate(
     y = sim.reset(seed_sequence(root_seed, seed))
     current: dict[str, Estimate] = {}
     for lab, est in ests.items():
-        _guarded(tracks[lab], 0, lambda est=est: est.reset(y), current, lab)
+        _guarded(tracks[lab], 0, current, lab, est.reset, y)
     drv_est = current.get(labels[0]) if mode == "closed" else driver.reset(y)
 
     for k in range(n):
@@ -185,7 +185,7 @@ def simulate(
             if tr.stop is not None:
                 continue
             t0 = time.perf_counter_ns()
-            ok = _guarded(tr, k + 1, lambda est=est: est.update(t[k + 1], y, u[k]), current, lab)
+            ok = _guarded(tr, k + 1, current, lab, est.update, t[k + 1], y, u[k])
             if ok:
                 tr.update_s[k] = (time.perf_counter_ns() - t0) * 1e-9
 
@@ -217,10 +217,11 @@ def _end(track: _Track, k: int, status: str, message: str) -> None:
         track.status, track.message, track.stop = status, message, k + (status == "diverged")
 
 
-def _guarded(track: _Track, k: int, call: Any, current: dict[str, Estimate], lab: str) -> bool:
+def _guarded(track: _Track, k: int, current: dict[str, Estimate], lab: str, call: Any,
+             *args: Any) -> bool:
     """Call the estimator; an exception ends its run with status ``error`` and the message."""
     try:
-        est = call()
+        est = call(*args)
     except Exception as exc:  # noqa: BLE001 - any estimator failure is recorded, not raised
         last = traceback.extract_tb(exc.__traceback__)[-1]
         _end(track, k, "error", f"{type(exc).__name__}: {exc} ({last.filename}:{last.lineno})")

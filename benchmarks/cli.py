@@ -1,0 +1,110 @@
+"""Command-line interface ``twsbr-bench`` (also ``python -m benchmarks``)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+
+import estimators
+from benchmarks.cases import CaseError, case_names, get_case
+from benchmarks.controller import GAINS
+from benchmarks.plan import SuiteError, load_suite, plan_from_flags
+from benchmarks.runner import MODES
+
+SUMMARY_COLUMNS = ["case", "estimator", "mode", "status", "track_x_rms", "psi_max",
+                   "mass_final_err_pct", "mass_settle_s", "update_us_mean"]
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    print("cases:")
+    for name in case_names():
+        case = get_case(name)
+        print(f"  {name:<20} {case.description}")
+    print("estimators:")
+    for name, info in estimators.describe().items():
+        opts = ", ".join(f"{k}={v}" for k, v in info["options"].items()) or "(no options)"
+        print(f"  {name:<20} {info['summary']}")
+        print(f"  {'':<20} options: {opts}")
+    print(f"controller gains: {', '.join(GAINS)} (default lqr)")
+    print(f"modes: {', '.join(MODES)} (default closed)")
+    return 0
+
+
+def summary_table(df: pd.DataFrame) -> str:
+    """Mean over seeds of the headline metrics, one line per (case, estimator, mode)."""
+    if df.empty:
+        return "(no rows)"
+    agg = (df.assign(ok=df["status"].eq("ok"))
+             .groupby(["case", "estimator", "mode"], sort=False)
+             .agg(runs=("seed", "size"), ok=("ok", "sum"),
+                  **{c: (c, "mean") for c in SUMMARY_COLUMNS[4:]}))
+    with pd.option_context("display.width", 200, "display.max_columns", 20,
+                           "display.float_format", lambda v: f"{v:.4g}"):
+        return agg.reset_index().to_string(index=False)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from benchmarks.batch import run_plan
+
+    if args.suite:
+        if args.case or args.estimator or args.option:
+            raise SuiteError("--suite cannot be combined with --case, --estimator or --option")
+        plan = load_suite(args.suite)
+    else:
+        if not args.case or not args.estimator:
+            raise SuiteError("give --suite FILE, or at least one --case and one --estimator")
+        plan = plan_from_flags(args.case, args.estimator, args.option or [], args.seeds,
+                               [args.mode], args.controller_gains, args.root_seed)
+    df = run_plan(plan, args.out, jobs=args.jobs, progress=not args.quiet,
+                  series_every=args.series_every)
+    print(summary_table(df))
+    print(f"\n{len(df)} rows in {args.out}/results.csv")
+    bad = df[df["status"] != "ok"]
+    for row in bad.itertuples():
+        print(f"  {row.case} / {row.estimator} / {row.mode} / seed {row.seed}: {row.status}"
+              f" {row.message}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``twsbr-bench``."""
+    parser = argparse.ArgumentParser(prog="twsbr-bench", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("list", help="cases, estimators and their options")
+    run = sub.add_parser("run", help="run cases x estimators over seeds, write results.csv")
+    run.add_argument("--suite", help="suite file (TOML) or built-in suite name")
+    run.add_argument("--case", action="append", help="case name or file (repeatable)")
+    run.add_argument("--estimator", action="append", help="estimator name (repeatable)")
+    run.add_argument("--option", action="append", metavar="[EST.]KEY=VALUE",
+                     help="estimator option (repeatable)")
+    run.add_argument("--seeds", type=int, default=1, help="seeds 0..N-1 (default 1)")
+    run.add_argument("--root-seed", type=int, default=0, help="root seed (default 0)")
+    run.add_argument("--mode", choices=MODES, default="closed")
+    run.add_argument("--controller-gains", choices=GAINS, default="lqr")
+    run.add_argument("--jobs", type=int, default=None, help="processes (default: cores)")
+    run.add_argument("--series-every", type=int, default=10,
+                     help="save every N-th sample of the time series (0: none)")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--out", required=True, help="output folder")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point; returns the exit code (2 for bad input)."""
+    np.seterr(all="ignore")
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    commands = {"list": _cmd_list, "run": _cmd_run}
+    try:
+        return commands[args.command](args)
+    except (CaseError, SuiteError, ValueError) as exc:
+        print(f"twsbr-bench: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

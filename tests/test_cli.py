@@ -1,0 +1,108 @@
+"""The command-line interface and the batch: results.csv, reproducibility, resume, errors."""
+
+import pandas as pd
+import pytest
+
+from benchmarks.batch import COLUMNS, TIMING_COLUMNS, read_results
+from benchmarks.cli import main
+
+SHORT = """
+horizon = 2.0
+[sensor]
+noise_power = 1e-8
+"""
+
+
+@pytest.fixture
+def short_case(tmp_path):
+    path = tmp_path / "short.toml"
+    path.write_text(SHORT)
+    return str(path)
+
+
+def _deterministic(df: pd.DataFrame) -> pd.DataFrame:
+    return df.drop(columns=list(TIMING_COLUMNS))
+
+
+def test_run_writes_results_and_series(tmp_path, short_case, capsys):
+    out = tmp_path / "out"
+    code = main(["run", "--case", short_case, "--estimator", "ahgo", "--estimator", "hgo",
+                 "--seeds", "2", "--quiet", "--out", str(out)])
+    assert code == 0
+    df = read_results(out / "results.csv")
+    assert list(df.columns) == COLUMNS
+    assert len(df) == 4 and set(df["status"]) == {"ok"}
+    assert sorted(p.name for p in (out / "series").iterdir()) == [
+        f"short__{e}__closed__{s}.npz" for e in ("ahgo", "hgo") for s in (0, 1)]
+    assert (out / "manifest.json").exists()
+    assert "short" in capsys.readouterr().out
+
+
+def test_same_seed_twice_gives_identical_rows(tmp_path, short_case):
+    frames = []
+    for name in ("a", "b"):
+        assert main(["run", "--case", short_case, "--estimator", "ahgo", "--seeds", "2",
+                     "--quiet", "--jobs", "1", "--out", str(tmp_path / name)]) == 0
+        frames.append(_deterministic(read_results(tmp_path / name / "results.csv")))
+    pd.testing.assert_frame_equal(frames[0], frames[1])
+    # different seeds really give different noise
+    assert frames[0]["mass_final_err_pct"].iloc[0] != frames[0]["mass_final_err_pct"].iloc[1]
+
+
+def test_jobs_one_and_two_give_identical_rows(tmp_path, short_case):
+    frames = []
+    for jobs in ("1", "2"):
+        out = tmp_path / f"j{jobs}"
+        assert main(["run", "--case", short_case, "--estimator", "ahgo", "--estimator", "hgo",
+                     "--seeds", "2", "--quiet", "--jobs", jobs, "--out", str(out)]) == 0
+        frames.append(_deterministic(read_results(out / "results.csv")))
+    pd.testing.assert_frame_equal(frames[0], frames[1])
+
+
+def test_resume_after_an_interrupted_batch(tmp_path, short_case):
+    args = ["run", "--case", short_case, "--estimator", "ahgo", "--estimator", "hgo",
+            "--seeds", "3", "--quiet", "--jobs", "1"]
+    full, part = tmp_path / "full", tmp_path / "part"
+    assert main([*args, "--out", str(full)]) == 0
+    assert main([*args, "--out", str(part)]) == 0
+    # simulate a batch killed after two rows: keep the header and the first two rows
+    lines = (part / "results.csv").read_text().splitlines(keepends=True)
+    (part / "results.csv").write_text("".join(lines[:3]))
+    kept = read_results(part / "results.csv")
+    assert main([*args, "--out", str(part)]) == 0
+    resumed = read_results(part / "results.csv")
+    pd.testing.assert_frame_equal(_deterministic(resumed), _deterministic(
+        read_results(full / "results.csv")))
+    # the rows that were there were not run again: their timing is unchanged
+    pd.testing.assert_frame_equal(resumed.iloc[:2], kept)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--case", "nominal", "--estimator", "akf"], "unknown estimator 'akf'"),
+        (["--case", "nominall", "--estimator", "ahgo"], "unknown case 'nominall'"),
+        (["--case", "nominal", "--estimator", "ahgo", "--option", "tehta=2"], "tehta"),
+        (["--case", "nominal", "--estimator", "ahgo", "--option", "theta=-2"], "theta"),
+        (["--case", "nominal", "--estimator", "ahgo", "--seeds", "0"], "--seeds"),
+    ],
+)
+def test_bad_requests_exit_2_with_a_clear_message(tmp_path, capsys, argv, message):
+    assert main(["run", *argv, "--quiet", "--out", str(tmp_path / "o")]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_list_shows_cases_and_estimators(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    for word in ("nominal", "mass_step", "ahgo", "hgo", "oracle", "theta=10.0", "isotropic"):
+        assert word in out
+
+
+def test_option_targets_one_estimator(tmp_path, short_case):
+    out = tmp_path / "o"
+    assert main(["run", "--case", short_case, "--estimator", "ahgo", "--estimator", "hgo",
+                 "--option", "ahgo.theta=20", "--quiet", "--out", str(out)]) == 0
+    df = read_results(out / "results.csv").set_index("estimator")
+    assert '"theta": 20' in df.loc["ahgo", "options"]
+    assert "theta" not in df.loc["hgo", "options"]
