@@ -70,6 +70,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_check(args: argparse.Namespace) -> int:
+    from benchmarks.gate import BASELINE, run_check
+
+    return run_check(args.baseline or BASELINE, update=args.update, out=args.out,
+                     jobs=args.jobs, progress=not args.quiet)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``twsbr-bench``."""
     parser = argparse.ArgumentParser(prog="twsbr-bench", description=__doc__)
@@ -90,6 +97,13 @@ def build_parser() -> argparse.ArgumentParser:
                      help="save every N-th sample of the time series (0: none)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--out", required=True, help="output folder")
+    check = sub.add_parser("check", help="regression gate on estimator accuracy")
+    check.add_argument("--baseline", help="baseline file (default benchmarks/baseline.toml)")
+    check.add_argument("--update", action="store_true",
+                       help="rewrite the baseline from the current results")
+    check.add_argument("--out", help="keep the gate's results in this folder")
+    check.add_argument("--jobs", type=int, default=None, help="processes (default: cores)")
+    check.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
 
@@ -98,7 +112,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     np.seterr(all="ignore")
     parser = build_parser()
     args = parser.parse_args(argv)
-    commands = {"list": _cmd_list, "run": _cmd_run}
+    commands = {"list": _cmd_list, "run": _cmd_run, "check": _cmd_check}
     try:
         return commands[args.command](args)
     except (CaseError, SuiteError, ValueError) as exc:

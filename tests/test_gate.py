@@ -1,0 +1,109 @@
+"""The regression gate: baseline, verdicts, exit codes (issue: CI gate on estimator accuracy)."""
+
+import math
+
+import pytest
+
+from benchmarks.cli import main
+from benchmarks.gate import DEFAULT_TOLERANCE, compare, load_baseline, verdict
+
+CASE = """
+horizon = 3.0
+[sensor]
+noise_power = 1e-8
+"""
+SUITE = """
+root_seed = 1
+modes = ["closed"]
+cases = ["{case}"]
+[seeds]
+stochastic = 1
+[estimators.ahgo]
+name = "ahgo"
+options = {options}
+"""
+
+
+@pytest.fixture
+def small_gate(tmp_path):
+    case = tmp_path / "short.toml"
+    case.write_text(CASE)
+    suite = tmp_path / "suite.toml"
+    suite.write_text(SUITE.format(case=case, options="{}"))
+    baseline = tmp_path / "baseline.toml"
+    baseline.write_text(f'suite = "{suite}"\n')
+    assert main(["check", "--baseline", str(baseline), "--update", "--quiet", "--jobs", "1"]) == 0
+    return suite, baseline, case
+
+
+def test_the_gate_passes_on_the_current_code(capsys):
+    assert main(["check", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "gate holds" in out and "update_us_mean" in out
+
+
+def test_small_gate_round_trip_and_a_worse_estimator_fails(small_gate, capsys):
+    suite, baseline, case = small_gate
+    assert "[[run]]" in baseline.read_text()
+    assert main(["check", "--baseline", str(baseline), "--quiet", "--jobs", "1"]) == 0
+    capsys.readouterr()
+    # a deliberately worse observer: a far lower gain, through its options
+    suite.write_text(SUITE.format(case=case, options="{ theta = 2.0 }"))
+    assert main(["check", "--baseline", str(baseline), "--quiet", "--jobs", "1"]) == 1
+    out = capsys.readouterr().out
+    assert "REGRESSION" in out
+    assert "short/ahgo/closed: vel_x_rms worse" in out
+
+
+def test_a_run_gone_from_the_suite_fails_and_a_new_one_is_reported(small_gate, capsys):
+    suite, baseline, case = small_gate
+    suite.write_text(SUITE.format(case=case, options="{}").replace(
+        '[estimators.ahgo]\nname = "ahgo"', '[estimators.hgo]\nname = "hgo"'))
+    assert main(["check", "--baseline", str(baseline), "--quiet", "--jobs", "1"]) == 1
+    out = capsys.readouterr().out
+    assert "short/ahgo/closed: (run) missing" in out
+    assert "short/hgo/closed: new run" in out
+
+
+@pytest.mark.parametrize(
+    ("text", "key"),
+    [
+        ('suite = "gate"\n[tolerance.track_x_rsm]\nabs = 0.1\n', "tolerance.track_x_rsm"),
+        ('suite = "gate"\n[[run]]\ncase = "nominal"\nestimator = "ahgo"\nmode = "closed"\n'
+         'status = "ok"\ntrack_x_rsm = 0.06\n', "run[0].track_x_rsm"),
+        ('suite = "gate"\n[[run]]\ncase = "nominal"\nestimator = "ahgo"\nmode = "closed"\n'
+         'status = "fine"\n', "run[0].status"),
+        ('suit = "gate"\n', "suit"),
+        ('suite = "no_such_suite"\n', "suite"),
+    ],
+)
+def test_a_baseline_with_a_typo_exits_2_naming_the_key(tmp_path, capsys, text, key):
+    path = tmp_path / "baseline.toml"
+    path.write_text(text)
+    assert main(["check", "--baseline", str(path), "--quiet"]) == 2
+    assert key in capsys.readouterr().out
+
+
+def test_verdicts_are_direction_aware():
+    tol = (0.01, 0.1)
+    assert verdict("m", 1.0, 1.05, tol) == "ok"
+    assert verdict("m", 1.0, 1.2, tol) == "worse"
+    assert verdict("m", 1.0, 0.8, tol) == "better"
+    assert verdict("m", 0.0, 0.005, tol) == "ok"  # abs tolerance near zero
+    assert verdict("m", 0.0, 0.02, tol) == "worse"
+    assert verdict("m", 2.0, math.inf, tol) == "worse"  # no longer settles
+    assert verdict("m", math.inf, 3.0, tol) == "better"
+    assert verdict("m", math.inf, math.inf, tol) == "ok"
+    assert verdict("m", 1.0, math.nan, tol) == "worse"
+
+
+def test_status_regression_fails(tmp_path):
+    path = tmp_path / "b.toml"
+    path.write_text('suite = "gate"\n[[run]]\ncase = "c"\nestimator = "e"\nmode = "closed"\n'
+                    'status = "ok"\ntrack_x_rms = 0.05\n')
+    base = load_baseline(path)
+    now = {("c", "e", "closed"): {"status": "diverged", "track_x_rms": 0.05,
+                                  **{m: math.nan for m in DEFAULT_TOLERANCE if m != "track_x_rms"},
+                                  "update_us_mean": 3.0}}
+    table, _ = compare(base, now)
+    assert table.set_index("metric").loc["status", "verdict"] == "worse"
