@@ -1,6 +1,6 @@
 """Estimators of the suite behind one interface, and their registry (model.md §5)."""
 
-from estimators import ahgo, hgo, oracle  # noqa: F401  (registration)
+from estimators import ahgo, ekf, hgo, oracle, ukf  # noqa: F401  (registration)
 from estimators.base import Estimate, Estimator, EstimatorSetup
 from estimators.registry import describe, get, make, names, register
 

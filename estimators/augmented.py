@@ -1,0 +1,465 @@
+r"""Augmented-state process model of the EKF and UKF baselines, and what they share (§5.3).
+
+The augmented state is ``z = [X; M] = [x, psi, delta, x', psi', delta', M]`` (7). Its
+continuous model is §2 with zero disturbance (the filters do not know ``d``) and a constant
+mass, ``M' = 0`` (the random walk lives in ``Q`` only):
+
+.. math::
+
+    \dot z = f(z, u) = [q';\ F(q, q', M_c) + G(q, M_c) u;\ 0],
+    \qquad M_c = \mathrm{clip}(M, M_{min}, M_{max}).
+
+The discrete process model is one classical RK4 step of ``f`` over ``dt`` with ``u_{k-1}``
+held (§5.3), :func:`augmented_rk4`. Its 7×7 Jacobian :func:`augmented_rk4_jacobian` is the
+exact derivative of that RK4 step, obtained by propagating the continuous Jacobian
+``A = df/dz`` through the four stages with the chain rule (no finite differences):
+
+.. math::
+
+    K_1 = A(z), \quad K_2 = A(z_2)(I + \tfrac{dt}{2} K_1), \quad
+    K_3 = A(z_3)(I + \tfrac{dt}{2} K_2), \quad K_4 = A(z_4)(I + dt\, K_3), \\
+    \Phi = I + \tfrac{dt}{6}(K_1 + 2 K_2 + 2 K_3 + K_4),
+
+where ``z_i`` are the stage arguments. ``A`` itself is analytic: the derivatives of
+``F, G`` with respect to ``psi`` and the velocities are written out in :func:`fg_jacobian`
+(derived by hand from §2), those with respect to ``M`` come from
+:func:`plant.kernels.fg_dmass`.
+
+All kernels are numba-compatible and compiled by :func:`plant._jit.jit` (plain Python when
+``TWSBR_PURE_PYTHON=1``). Their parameter argument ``pa`` is :func:`augmented_params`: the
+ten §1 parameters of :meth:`plant.params.RobotParams.as_array` followed by the admissible
+mass range ``[mass_min, mass_max]`` (12 values).
+
+The Python part of the module holds what the two filters share: the options, the noise
+matrices and the covariance guard (§5.3; values and reasoning in ``docs/tuning.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from estimators.base import Estimate, Estimator, EstimatorSetup
+from estimators.highgain import initial_mass, initial_state
+from plant._jit import jit
+from plant.kernels import fg, fg_dmass
+from plant.params import RobotParams
+
+#: Dimension of the augmented state ``z = [X; M]``.
+DIM_Z = 7
+#: Index of the mass in ``z``.
+MASS = 6
+
+
+class CovarianceError(ArithmeticError):
+    """The filter's covariance or state stopped being finite / symmetric positive definite."""
+
+
+def augmented_params(params: RobotParams) -> np.ndarray:
+    """Pack the §1 parameters and the admissible mass range for the kernels of this module.
+
+    Parameters
+    ----------
+    params : RobotParams
+        Known robot parameters (§1).
+
+    Returns
+    -------
+    ndarray, shape (12,)
+        ``[m_w, R, D, J_w, K_w, m_l, J_l, K_l, l, g, mass_min, mass_max]``.
+    """
+    return np.concatenate([params.as_array(), [float(params.mass_min), float(params.mass_max)]])
+
+
+# --------------------------------------------------------------------------------------------
+# compiled kernels
+# --------------------------------------------------------------------------------------------
+@jit
+def fg_jacobian(psi, xd, psid, deltad, mass, p):
+    """Analytic Jacobian of ``(f1, f2, f3, g11, g21, g32)`` of §2.
+
+    Parameters
+    ----------
+    psi, xd, psid, deltad : float
+        Pitch (rad) and the velocities ``x'``, ``psi'``, ``delta'``.
+    mass : float
+        Body mass M (kg), used as is (no clipping here).
+    p : ndarray
+        At least the ten §1 parameters of :meth:`RobotParams.as_array`.
+
+    Returns
+    -------
+    ndarray, shape (6, 5)
+        Rows ``f1, f2, f3, g11, g21, g32``; columns ``d/dpsi, d/dx', d/dpsi', d/ddelta',
+        d/dM``. The ``x`` and ``delta`` columns are identically zero and omitted. The M column
+        is :func:`plant.kernels.fg_dmass`; the others are derived by hand from §2 with
+        ``dI3/dpsi = I3'``, ``dI3'/dpsi = 2 m_u l² (c² - s²)``, ``dDen/dpsi = 2 b² s c``.
+    """
+    m_w, R, D, J_w, K_w, m_l, J_l, K_l, l, g = (
+        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9]
+    )
+    m_u = mass - m_l
+    s = math.sin(psi)
+    c = math.cos(psi)
+    I1 = mass + 2.0 * m_w + 2.0 * J_w / (R * R)
+    b = m_u * l
+    I2 = J_l + m_u * l * l
+    I3 = K_l + m_u * l * l * s * s + 2.0 * K_w + (m_w + J_w / (R * R)) * D * D / 2.0
+    I3p = 2.0 * m_u * l * l * s * c
+    dI3p = 2.0 * m_u * l * l * (c * c - s * s)  # d I3' / d psi
+    den = I1 * I2 - b * b * c * c
+    dden = 2.0 * b * b * c * s  # d Den / d psi
+    w2 = psid * psid + deltad * deltad
+    r1 = b * s * w2
+    r2 = b * g * s + 0.5 * I3p * deltad * deltad
+    # partial derivatives of r1, r2
+    r1_psi = b * c * w2
+    r1_psid = 2.0 * b * s * psid
+    r1_deltad = 2.0 * b * s * deltad
+    r2_psi = b * g * c + 0.5 * dI3p * deltad * deltad
+    r2_deltad = I3p * deltad
+    f1 = (I2 * r1 - b * c * r2) / den
+    f2 = (I1 * r2 - b * c * r1) / den
+    num3 = I3p * psid + b * s * xd
+    f3 = -num3 * deltad / I3
+    g11 = (I2 / R + b * c) / den
+    g21 = -(I1 + b * c / R) / den
+    g32 = D / (2.0 * R * I3)
+
+    J = np.zeros((6, 5))
+    # f1 = (I2 r1 - b c r2) / Den
+    J[0, 0] = (I2 * r1_psi + b * s * r2 - b * c * r2_psi - f1 * dden) / den
+    J[0, 2] = I2 * r1_psid / den
+    J[0, 3] = (I2 * r1_deltad - b * c * r2_deltad) / den
+    # f2 = (I1 r2 - b c r1) / Den
+    J[1, 0] = (I1 * r2_psi + b * s * r1 - b * c * r1_psi - f2 * dden) / den
+    J[1, 2] = -b * c * r1_psid / den
+    J[1, 3] = (I1 * r2_deltad - b * c * r1_deltad) / den
+    # f3 = -(I3' psi' + b s x') delta' / I3
+    J[2, 0] = (-(dI3p * psid + b * c * xd) * deltad - f3 * I3p) / I3
+    J[2, 1] = -b * s * deltad / I3
+    J[2, 2] = -I3p * deltad / I3
+    J[2, 3] = -num3 / I3
+    # g11, g21, g32 depend on psi only
+    J[3, 0] = (-b * s - g11 * dden) / den
+    J[4, 0] = (b * s / R - g21 * dden) / den
+    J[5, 0] = -g32 * I3p / I3
+    dm = fg_dmass(psi, xd, psid, deltad, mass, p)
+    for i in range(6):
+        J[i, 4] = dm[i]
+    return J
+
+
+@jit
+def augmented_rhs(z, u, pa):
+    """Continuous augmented model ``z' = [q'; F + G u; 0]`` of §2 / §5.3 (zero disturbance).
+
+    Parameters
+    ----------
+    z : ndarray, shape (7,)
+        ``[X; M]``.
+    u : ndarray, shape (2,)
+        ``[tau_psi, tau_delta]`` (N m).
+    pa : ndarray, shape (12,)
+        :func:`augmented_params`; the mass is clipped to ``[pa[10], pa[11]]`` inside the model.
+
+    Returns
+    -------
+    ndarray, shape (7,)
+    """
+    mc = min(max(z[6], pa[10]), pa[11])
+    f1, f2, f3, g11, g21, g32 = fg(z[1], z[3], z[4], z[5], mc, pa)
+    out = np.zeros(7)
+    out[0] = z[3]
+    out[1] = z[4]
+    out[2] = z[5]
+    out[3] = f1 + g11 * u[0]
+    out[4] = f2 + g21 * u[0]
+    out[5] = f3 + g32 * u[1]
+    return out
+
+
+@jit
+def augmented_rhs_jacobian(z, u, pa):
+    """Analytic Jacobian ``A = df/dz`` (7×7) of :func:`augmented_rhs`.
+
+    The mass column is zero outside ``[mass_min, mass_max]`` (the clipped model is flat
+    there); on the bounds themselves the interior derivative is used, so that a mean clipped
+    onto a bound can still move back inside.
+    """
+    mass = z[6]
+    inside = (mass >= pa[10]) and (mass <= pa[11])
+    mc = min(max(mass, pa[10]), pa[11])
+    J = fg_jacobian(z[1], z[3], z[4], z[5], mc, pa)
+    A = np.zeros((7, 7))
+    A[0, 3] = 1.0
+    A[1, 4] = 1.0
+    A[2, 5] = 1.0
+    cols = (1, 3, 4, 5, 6)  # psi, x', psi', delta', M
+    for r in range(3):
+        ur = u[0] if r < 2 else u[1]
+        for j in range(5):
+            A[3 + r, cols[j]] = J[r, j] + J[3 + r, j] * ur
+        if not inside:
+            A[3 + r, 6] = 0.0
+    return A
+
+
+@jit
+def augmented_rk4(z, u, pa, dt):
+    """One RK4 step of the augmented model over ``dt`` with ``u`` held (§5.3).
+
+    Parameters
+    ----------
+    z : ndarray, shape (7,)
+        ``[X; M]`` at ``t_{k-1}``.
+    u : ndarray, shape (2,)
+        ``u_{k-1}``, held over the step.
+    pa : ndarray, shape (12,)
+        :func:`augmented_params`.
+    dt : float
+        Step (s).
+
+    Returns
+    -------
+    ndarray, shape (7,)
+        The prediction of ``z`` at ``t_k``; its mass component equals ``z[6]`` (``M' = 0``).
+    """
+    k1 = augmented_rhs(z, u, pa)
+    k2 = augmented_rhs(z + 0.5 * dt * k1, u, pa)
+    k3 = augmented_rhs(z + 0.5 * dt * k2, u, pa)
+    k4 = augmented_rhs(z + dt * k3, u, pa)
+    return z + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@jit
+def augmented_rk4_with_jacobian(z, u, pa, dt):
+    """Return ``(augmented_rk4(z, u, pa, dt), Phi)``, ``Phi`` its exact 7×7 Jacobian.
+
+    ``Phi`` is the chain rule through the RK4 stages given in the module docstring, with the
+    analytic continuous Jacobian :func:`augmented_rhs_jacobian` at each stage argument.
+    """
+    eye = np.eye(7)
+    k1 = augmented_rhs(z, u, pa)
+    K1 = augmented_rhs_jacobian(z, u, pa)
+    z2 = z + 0.5 * dt * k1
+    k2 = augmented_rhs(z2, u, pa)
+    K2 = augmented_rhs_jacobian(z2, u, pa) @ (eye + 0.5 * dt * K1)
+    z3 = z + 0.5 * dt * k2
+    k3 = augmented_rhs(z3, u, pa)
+    K3 = augmented_rhs_jacobian(z3, u, pa) @ (eye + 0.5 * dt * K2)
+    z4 = z + dt * k3
+    k4 = augmented_rhs(z4, u, pa)
+    K4 = augmented_rhs_jacobian(z4, u, pa) @ (eye + dt * K3)
+    zn = z + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    Phi = eye + (dt / 6.0) * (K1 + 2.0 * K2 + 2.0 * K3 + K4)
+    return zn, Phi
+
+
+@jit
+def augmented_rk4_jacobian(z, u, pa, dt):
+    """The 7×7 Jacobian ``d augmented_rk4 / dz`` (see :func:`augmented_rk4_with_jacobian`)."""
+    return augmented_rk4_with_jacobian(z, u, pa, dt)[1]
+
+
+@jit
+def ekf_predict(x, P, u, pa, dt, Q):
+    """EKF time update (§5.3): ``x⁻ = RK4(x, u)``, ``P⁻ = Phi P Phiᵀ + Q``.
+
+    Returns
+    -------
+    x_prior : ndarray, shape (7,)
+    P_prior : ndarray, shape (7, 7)
+    Phi : ndarray, shape (7, 7)
+        The step's Jacobian at ``x``.
+    """
+    xn, Phi = augmented_rk4_with_jacobian(x, u, pa, dt)
+    Pn = Phi @ P @ Phi.T + Q
+    return xn, Pn, Phi
+
+
+@jit
+def ukf_fx(z, dt, u, pa):
+    """UKF process model with filterpy's signature ``fx(x, dt, **fx_args)`` (§5.3)."""
+    return augmented_rk4(z, u, pa, dt)
+
+
+@jit
+def measure(z):
+    """Measurement model ``h(z) = z[0:3] = [x, psi, delta]`` (§2, §5.3)."""
+    return z[:3].copy()
+
+
+@jit
+def measure_jacobian(z):
+    """Jacobian of :func:`measure`: ``H = [I3, 0]`` (3×7)."""
+    H = np.zeros((3, 7))
+    H[0, 0] = 1.0
+    H[1, 1] = 1.0
+    H[2, 2] = 1.0
+    return H
+
+
+# --------------------------------------------------------------------------------------------
+# what the two filters share (Python)
+# --------------------------------------------------------------------------------------------
+#: Options common to the EKF and the UKF with their defaults (``docs/tuning.md``).
+KALMAN_OPTIONS: dict[str, float | None] = {
+    "q_pos": 1e-8,  # white-noise intensity on each position rate ((m or rad)²/s)
+    "q_vel": 3e-3,  # white-noise acceleration intensity per axis ((m/s² or rad/s²)² s)
+    "q_mass": 1e-4,  # random-walk intensity of the mass (kg²/s)
+    "r_floor": 1e-8,  # floor of the measurement variance ((1e-4 m or rad)²)
+    "p0_pos": None,  # initial position std; None: the measurement std sqrt(R_ii)
+    "p0_vel": 0.5,  # initial velocity std (m/s, rad/s)
+    "p0_mass": 1.0,  # initial mass std (kg)
+    "mass0": None,  # initial mass estimate (kg); None: the case's rhô(0)
+}
+#: Position std used when the first sample is missing (X̂1(0) = 0).
+P0_POS_MISSING = 1.0
+
+
+def process_noise(dt: float, q_pos: float, q_vel: float, q_mass: float) -> np.ndarray:
+    """Discrete process-noise covariance ``Q`` (7×7) of the augmented model (§5.3).
+
+    Each axis ``i`` (x, psi, delta) is driven by a continuous white acceleration noise of
+    intensity ``q_vel``, discretised exactly over ``dt`` (``[[dt³/3, dt²/2], [dt²/2, dt]]``
+    times ``q_vel``), plus a small white noise ``q_pos`` on the position rate; the mass is a
+    random walk of intensity ``q_mass``.
+
+    Parameters
+    ----------
+    dt : float
+        Sample time (s).
+    q_pos, q_vel, q_mass : float
+        Intensities (per second).
+
+    Returns
+    -------
+    ndarray, shape (7, 7)
+    """
+    Q = np.zeros((DIM_Z, DIM_Z))
+    for i in range(3):
+        Q[i, i] = q_vel * dt**3 / 3.0 + q_pos * dt
+        Q[i, i + 3] = Q[i + 3, i] = q_vel * dt**2 / 2.0
+        Q[i + 3, i + 3] = q_vel * dt
+    Q[MASS, MASS] = q_mass * dt
+    return Q
+
+
+def check_covariance(P: np.ndarray, x: np.ndarray, who: str, t: float) -> np.ndarray:
+    """Symmetrise ``P`` and check that it and ``x`` are usable; return the symmetric ``P``.
+
+    Parameters
+    ----------
+    P : ndarray, shape (7, 7)
+        Covariance after an update (or a prediction when the sample was missing).
+    x : ndarray, shape (7,)
+        The state estimate.
+    who : str
+        Filter name for the message.
+    t : float
+        Time of the step (s), for the message.
+
+    Raises
+    ------
+    CovarianceError
+        If ``x`` or ``P`` has a non-finite entry, or ``P`` is not positive definite
+        (``numpy.linalg.cholesky`` fails).
+    """
+    if not np.all(np.isfinite(x)):
+        raise CovarianceError(f"{who}: non-finite state estimate at t = {t:.4f} s: {x}")
+    if not np.all(np.isfinite(P)):
+        raise CovarianceError(f"{who}: non-finite covariance at t = {t:.4f} s")
+    P = 0.5 * (P + P.T)
+    try:
+        np.linalg.cholesky(P)
+    except np.linalg.LinAlgError:
+        eig = np.linalg.eigvalsh(P)
+        raise CovarianceError(
+            f"{who}: covariance is not positive definite at t = {t:.4f} s "
+            f"(Cholesky failed; smallest eigenvalue {eig[0]:.3e}): the filter diverged or "
+            f"is mistuned"
+        ) from None
+    return P
+
+
+class AugmentedKalmanFilter(Estimator):
+    """Common part of the EKF and the UKF on ``z = [X; M]`` (§5.3).
+
+    Holds the validated tuning (``R``, ``Q``, ``P0``, ``mass0``), the kernel parameters and
+    the reset/estimate logic. Subclasses build the filterpy object in :meth:`_make_filter`
+    and implement :meth:`update`.
+
+    ``R = diag(max(noise_power / dt, r_floor))`` (§5.3); ``Q`` is :func:`process_noise`;
+    ``P0 = diag(p0_pos², p0_vel², p0_mass²)`` with ``p0_pos`` defaulting to ``sqrt(R_ii)``
+    since ``X̂1(0) = y_0`` (§5.1). The mass mean is clipped into the admissible range after
+    every update; the model is evaluated at the clipped mass (:func:`augmented_rhs`).
+    """
+
+    def __init__(self, setup: EstimatorSetup, **options: Any) -> None:
+        super().__init__(setup, **options)
+        q_pos = self._option_float("q_pos", 0.0, strict=False)
+        q_vel = self._option_float("q_vel", 0.0, strict=False)
+        q_mass = self._option_float("q_mass", 0.0, strict=False)
+        r_floor = self._option_float("r_floor", 0.0)
+        self._p0_vel = self._option_float("p0_vel", 0.0)
+        self._p0_mass = self._option_float("p0_mass", 0.0)
+        r = np.maximum(setup.noise_power / setup.dt, r_floor)
+        self.R = np.diag(r)
+        if self.options["p0_pos"] is None:
+            self._p0_pos = np.sqrt(r)
+        else:
+            self._p0_pos = np.full(3, self._option_float("p0_pos", 0.0))
+        for key, std in (("p0_pos", self._p0_pos), ("p0_vel", self._p0_vel),
+                         ("p0_mass", self._p0_mass)):
+            if not np.all(np.isfinite(np.square(std))):
+                raise ValueError(f"option {key!r} of estimator {self.name!r} is too large: "
+                                 f"its square overflows, got {std!r}")
+        self.Q = process_noise(setup.dt, q_pos, q_vel, q_mass)
+        self._mass0 = initial_mass(self)
+        self._pa = augmented_params(setup.params)
+        self._lo, self._hi = self.mass_bounds
+        self._kf = self._make_filter()
+
+    def _make_filter(self) -> Any:
+        raise NotImplementedError
+
+    @property
+    def kf(self) -> Any:
+        """The underlying filterpy filter (for inspection and tests)."""
+        return self._kf
+
+    def initial_covariance(self, usable: bool) -> np.ndarray:
+        """``P0`` (7×7) of :class:`AugmentedKalmanFilter`; wide positions if ``y_0`` is missing."""
+        pos = self._p0_pos if usable else np.full(3, P0_POS_MISSING)
+        std = np.concatenate([pos, np.full(3, self._p0_vel), [self._p0_mass]])
+        return np.diag(std * std)
+
+    def reset(self, y0: np.ndarray) -> Estimate:
+        """``ẑ(0) = [y_0; 0; mass0]`` (as the AHGO, §5.1) and ``P(0) = P0``."""
+        self.nan_samples = 0
+        y, ok = self._measurement(y0)
+        self._kf = self._make_filter()
+        x = np.empty(DIM_Z)
+        x[:6] = initial_state(y, ok)
+        x[MASS] = self._mass0
+        self._kf.x = x
+        self._kf.P = self.initial_covariance(ok)
+        return self._estimate()
+
+    def _finish(self, t: float) -> Estimate:
+        """Clip the mass mean, check ``x`` and ``P``, and return the estimate."""
+        kf = self._kf
+        x = np.asarray(kf.x, dtype=np.float64).reshape(DIM_Z).copy()
+        if math.isfinite(x[MASS]):
+            x[MASS] = min(max(x[MASS], self._lo), self._hi)
+        kf.P = check_covariance(np.asarray(kf.P, dtype=np.float64), x, self.name, t)
+        kf.x = x
+        return self._estimate()
+
+    def _estimate(self) -> Estimate:
+        x = self._kf.x
+        return Estimate(state=x[:6].copy(), mass=float(x[MASS]),
+                        covariance=np.array(self._kf.P, dtype=np.float64, copy=True))

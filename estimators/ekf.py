@@ -1,0 +1,79 @@
+"""Extended Kalman filter on the mass-augmented state (model.md §5.3)."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from estimators.augmented import (
+    DIM_Z,
+    KALMAN_OPTIONS,
+    AugmentedKalmanFilter,
+    CovarianceError,
+    ekf_predict,
+    measure,
+    measure_jacobian,
+)
+from estimators.base import Estimate
+from estimators.registry import register
+
+
+@register
+class EKF(AugmentedKalmanFilter):
+    r"""Joint state-and-mass EKF by state augmentation, ``z = [X; M]`` (§5.3).
+
+    Built on :class:`filterpy.kalman.ExtendedKalmanFilter`. Its ``predict`` is linear, so the
+    time update is done here with the compiled kernel
+    :func:`estimators.augmented.ekf_predict`:
+
+    .. math::
+
+        z^-_k = \mathrm{RK4}(z_{k-1}, u_{k-1}), \qquad
+        P^-_k = \Phi_k P_{k-1} \Phi_k^T + Q,
+
+    with ``Φ_k`` the exact Jacobian of the RK4 step (analytic, chain rule through the stages;
+    see :mod:`estimators.augmented`). The measurement update is filterpy's
+    ``update(y, HJacobian, Hx)`` with ``h(z) = z[0:3]`` (Joseph form). A missing (NaN) sample
+    skips the update: the estimate is the prediction. After each step the mass mean is
+    clipped into ``[mass_min, mass_max]`` and ``P`` is symmetrised and checked (finite and
+    Cholesky-factorisable), otherwise :class:`estimators.augmented.CovarianceError` is raised.
+
+    Options (tuning in ``docs/tuning.md``): ``q_pos`` (1e-8), ``q_vel`` (3e-3), ``q_mass``
+    (1e-4), ``r_floor`` (1e-8), ``p0_pos`` (None: the measurement std), ``p0_vel`` (0.5),
+    ``p0_mass`` (1 kg), ``mass0`` (the case's ``rhô(0)``).
+    """
+
+    name: ClassVar[str] = "ekf"
+    summary: ClassVar[str] = "extended Kalman filter on [X; M] (§5.3), RK4 model, exact Jacobian"
+    OPTIONS: ClassVar[dict[str, Any]] = dict(KALMAN_OPTIONS)
+
+    def _make_filter(self) -> ExtendedKalmanFilter:
+        kf = ExtendedKalmanFilter(dim_x=DIM_Z, dim_z=3)
+        kf.x = np.zeros(DIM_Z)
+        kf.Q = self.Q.copy()
+        kf.R = self.R.copy()
+        return kf
+
+    def update(self, t: float, y: np.ndarray, u_prev: np.ndarray) -> Estimate:
+        """Predict over ``[t - dt, t]`` with ``u_{k-1}``, then fold in ``y_k`` if usable."""
+        y, ok = self._measurement(y)
+        kf = self._kf
+        u = np.asarray(u_prev, dtype=np.float64)
+        x, P, Phi = ekf_predict(kf.x, kf.P, u, self._pa, self.setup.dt, kf.Q)
+        kf.x, kf.P, kf.F = x, P, Phi
+        kf.x_prior, kf.P_prior = x.copy(), P.copy()
+        if ok:
+            if not (np.all(np.isfinite(P)) and np.all(np.isfinite(x))):
+                raise CovarianceError(
+                    f"{self.name}: non-finite predicted state or covariance at t = {t:.4f} s"
+                )
+            try:
+                kf.update(y, HJacobian=measure_jacobian, Hx=measure)
+            except (np.linalg.LinAlgError, ValueError) as exc:
+                raise CovarianceError(
+                    f"{self.name}: innovation covariance could not be inverted at t = {t:.4f} s "
+                    f"({type(exc).__name__}: {exc})"
+                ) from exc
+        return self._finish(t)

@@ -1,0 +1,282 @@
+"""EKF and UKF baselines on the mass-augmented state (model.md §5.3)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import estimators
+from benchmarks.cases import get_case
+from benchmarks.runner import EstimatorSpec, simulate
+from estimators.augmented import (
+    CovarianceError,
+    augmented_params,
+    augmented_rhs,
+    augmented_rhs_jacobian,
+    augmented_rk4,
+    augmented_rk4_jacobian,
+    measure,
+    measure_jacobian,
+    process_noise,
+)
+from estimators.base import EstimatorSetup
+from plant import RobotParams, Simulator
+from plant.kernels import rk4_plant
+
+FILTERS = ("ekf", "ukf")
+DT = 1e-3
+# (z, u): upright at rest, a generic moving state, large pitch and rates, heavy payload
+STATES = [
+    (np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 5.0]), np.array([0.0, 0.0])),
+    (np.array([0.3, 0.2, -0.4, 0.5, -0.7, 0.9, 6.2]), np.array([1.5, -0.8])),
+    (np.array([-1.0, -0.6, 2.0, -2.0, 3.0, -1.5, 12.0]), np.array([-20.0, 5.0])),
+    (np.array([2.0, 0.05, 0.5, 0.4, 0.01, 0.2, 4.8]), np.array([3.0, 0.3])),
+]
+
+
+def _central(fun, z, h0):
+    out = np.empty((len(fun(z)), len(z)))
+    for j in range(len(z)):
+        h = h0 * max(1.0, abs(z[j]))
+        e = np.zeros(len(z))
+        e[j] = h
+        out[:, j] = (fun(z + e) - fun(z - e)) / (2.0 * h)
+    return out
+
+
+@pytest.fixture(scope="module")
+def pa() -> np.ndarray:
+    return augmented_params(RobotParams())
+
+
+# --- kernels -----------------------------------------------------------------------------------
+@pytest.mark.parametrize("z, u", STATES)
+def test_continuous_jacobian_matches_central_differences(pa, z, u):
+    A = augmented_rhs_jacobian(z, u, pa)
+    A_fd = _central(lambda v: augmented_rhs(v, u, pa), z, 1e-6)
+    np.testing.assert_allclose(A, A_fd, rtol=1e-6, atol=1e-7)
+
+
+@pytest.mark.parametrize("z, u", STATES)
+@pytest.mark.parametrize("dt", [DT, 0.02])
+def test_rk4_jacobian_matches_central_differences(pa, z, u, dt):
+    F = augmented_rk4_jacobian(z, u, pa, dt)
+    F_fd = _central(lambda v: augmented_rk4(v, u, pa, dt), z, 1e-5)
+    # FD round-off is ~1e-12 absolute; entries like dt² d(f)/dM are far above it
+    np.testing.assert_allclose(F, F_fd, rtol=1e-6, atol=1e-10)
+    assert np.all(F[6] == np.eye(7)[6])  # M' = 0
+
+
+def test_rk4_matches_plant_step_with_zero_disturbance(pa):
+    z, u = STATES[1]
+    x_next = rk4_plant(z[:6], u, z[6], RobotParams().as_array(), np.zeros((3, 3)), 0.0, DT)
+    zn = augmented_rk4(z, u, pa, DT)
+    np.testing.assert_allclose(zn[:6], x_next, rtol=1e-14, atol=1e-15)
+    assert zn[6] == z[6]
+
+
+def test_mass_is_clipped_inside_the_model(pa):
+    params = RobotParams()
+    z, u = STATES[1]
+    low, at_min = z.copy(), z.copy()
+    low[6], at_min[6] = params.m_l + 0.1, params.mass_min
+    np.testing.assert_array_equal(augmented_rk4(low, u, pa, DT)[:6],
+                                  augmented_rk4(at_min, u, pa, DT)[:6])
+    assert augmented_rk4(low, u, pa, DT)[6] == low[6]
+    # flat outside the range, interior derivative on the bound
+    assert np.all(augmented_rk4_jacobian(low, u, pa, DT)[:6, 6] == 0.0)
+    assert np.all(augmented_rk4_jacobian(at_min, u, pa, DT)[3:6, 6] != 0.0)
+
+
+def _observability_rank(pa, z, u):
+    A = augmented_rhs_jacobian(z, u, pa)
+    H = measure_jacobian(z)
+    O = np.vstack([H @ np.linalg.matrix_power(A, k) for k in range(7)])
+    return np.linalg.matrix_rank(O)
+
+
+def test_mass_observability_of_the_linearisation(pa):
+    """Remark 2 of the paper, locally: M is invisible only upright, at rest and unforced."""
+    rest = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 6.0])
+    assert np.all(augmented_rhs_jacobian(rest, np.zeros(2), pa)[:, 6] == 0.0)
+    assert _observability_rank(pa, rest, np.zeros(2)) == 6
+    assert _observability_rank(pa, rest, np.array([1.0, 0.0])) == 7  # a torque
+    tilted = rest.copy()
+    tilted[1] = 0.05  # X(0) of every case (§7)
+    assert _observability_rank(pa, tilted, np.zeros(2)) == 7
+
+
+def test_measurement_model(pa):
+    z = STATES[1][0]
+    np.testing.assert_array_equal(measure(z), z[:3])
+    np.testing.assert_array_equal(measure_jacobian(z), np.eye(3, 7))
+
+
+def test_process_noise_is_symmetric_positive_definite():
+    Q = process_noise(DT, 1e-8, 3e-3, 1e-4)
+    np.testing.assert_array_equal(Q, Q.T)
+    np.linalg.cholesky(Q)
+    assert Q[6, 6] == pytest.approx(1e-7)
+
+
+# --- estimators --------------------------------------------------------------------------------
+def _stream(n: int = 150, seed: int = 3, power: float = 0.0):
+    """Measurements and inputs of a short open-loop run (small torques, robot tipping slowly)."""
+    sim = Simulator(RobotParams(), dt=DT, noise_power=power)
+    y = [sim.reset(seed)]
+    k = np.arange(n)
+    us = np.column_stack([0.5 * np.sin(0.02 * k), 0.2 * np.cos(0.03 * k)])
+    for u in us:
+        y.append(sim.step(u))
+    return np.array(y), us
+
+
+def _run(est, ys, us):
+    out = [est.reset(ys[0])]
+    for k, u in enumerate(us):
+        out.append(est.update((k + 1) * DT, ys[k + 1], u))
+    return out
+
+
+def test_registered_with_options():
+    info = estimators.describe()
+    for name in FILTERS:
+        assert name in estimators.names()
+        for key in ("q_pos", "q_vel", "q_mass", "r_floor", "p0_pos", "p0_vel", "p0_mass",
+                    "mass0"):
+            assert key in info[name]["options"]
+    assert {"alpha", "beta", "kappa"} <= set(info["ukf"]["options"])
+
+
+@pytest.mark.parametrize("name", FILTERS)
+@pytest.mark.parametrize("bad", [{"q_vel": -1.0}, {"r_floor": 0.0}, {"p0_mass": "x"},
+                                 {"mass0": 2.0}, {"nope": 1.0}])
+def test_invalid_options_are_rejected(name, bad):
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        estimators.make(name, EstimatorSetup(), **bad)
+
+
+def test_ukf_kappa_must_keep_sigma_spread_positive():
+    with pytest.raises(ValueError, match="kappa"):
+        estimators.make("ukf", EstimatorSetup(), kappa=-7.0)
+
+
+@pytest.mark.parametrize("name", FILTERS)
+def test_tuning_from_setup(name):
+    setup = EstimatorSetup(dt=DT, initial_mass=5.5, noise_power=np.array([1e-8, 0.0, 4e-8]))
+    est = estimators.make(name, setup)
+    np.testing.assert_allclose(np.diag(est.R), [1e-5, 1e-8, 4e-5])  # power/dt, floor 1e-8
+    e0 = est.reset(np.array([0.1, 0.05, -0.2]))
+    np.testing.assert_array_equal(e0.state, [0.1, 0.05, -0.2, 0.0, 0.0, 0.0])
+    assert e0.mass == 5.5
+    np.testing.assert_allclose(np.sqrt(np.diag(e0.covariance)),
+                               [np.sqrt(1e-5), 1e-4, np.sqrt(4e-5), 0.5, 0.5, 0.5, 1.0])
+    assert estimators.make(name, setup, mass0=7.0).reset(np.zeros(3)).mass == 7.0
+
+
+@pytest.mark.parametrize("name", FILTERS)
+def test_estimate_carries_a_covariance_copy(name):
+    ys, us = _stream(5)
+    est = estimators.make(name, EstimatorSetup())
+    e = _run(est, ys, us)[-1]
+    assert e.covariance.shape == (7, 7)
+    e.covariance[:] = 0.0
+    assert np.all(np.diag(est.kf.P) > 0)
+
+
+@pytest.mark.parametrize("name", FILTERS)
+def test_nan_sample_skips_the_update(name, pa):
+    ys, us = _stream(40)
+    est = estimators.make(name, EstimatorSetup())
+    _run(est, ys[:31], us[:30])
+    z_prev, P_prev = est.kf.x.copy(), est.kf.P.copy()
+    e = est.update(31 * DT, np.array([np.nan, 0.0, 0.0]), us[30])
+    assert est.nan_samples == 1
+    # the estimate is the prediction: the RK4 step (EKF), the unscented mean (UKF)
+    np.testing.assert_array_equal(e.state, est.kf.x_prior[:6])
+    if name == "ekf":
+        expected = augmented_rk4(z_prev, us[30], pa, DT)
+    else:
+        sigmas = est.kf.points_fn.sigma_points(z_prev, P_prev)
+        expected = est.kf.Wm @ np.array([augmented_rk4(s, us[30], pa, DT) for s in sigmas])
+    np.testing.assert_allclose(e.state, expected[:6], rtol=0, atol=1e-12)
+    assert e.mass == pytest.approx(z_prev[6], abs=1e-12)
+    e2 = est.update(32 * DT, ys[32], us[31])
+    assert est.nan_samples == 1 and np.all(np.isfinite(e2.state))
+
+
+@pytest.mark.parametrize("name", FILTERS)
+def test_non_positive_definite_covariance_raises(name):
+    ys, us = _stream(5)
+    est = estimators.make(name, EstimatorSetup())
+    _run(est, ys[:3], us[:2])
+    est.kf.P = -np.eye(7)
+    with pytest.raises(CovarianceError, match="positive definite"):
+        est.update(3 * DT, ys[3], us[2])
+
+
+@pytest.mark.parametrize("name", FILTERS)
+def test_non_finite_covariance_raises(name):
+    ys, us = _stream(5)
+    est = estimators.make(name, EstimatorSetup())
+    _run(est, ys[:3], us[:2])
+    P = est.kf.P.copy()
+    P[6, 6] = np.nan
+    est.kf.P = P
+    with pytest.raises(CovarianceError, match="finite"):
+        est.update(3 * DT, ys[3], us[2])
+
+
+@pytest.mark.parametrize("name", FILTERS)
+def test_deterministic(name):
+    ys, us = _stream(60, power=1e-8)
+    est = estimators.make(name, EstimatorSetup(noise_power=np.full(3, 1e-8)))
+    first = _run(est, ys, us)
+    again = _run(est, ys, us)  # same instance after reset
+    fresh = _run(estimators.make(name, EstimatorSetup(noise_power=np.full(3, 1e-8))), ys, us)
+    for a, b, c in zip(first, again, fresh, strict=True):
+        np.testing.assert_array_equal(a.state, b.state)
+        np.testing.assert_array_equal(a.state, c.state)
+        np.testing.assert_array_equal(a.covariance, c.covariance)
+        assert a.mass == b.mass == c.mass
+
+
+@pytest.mark.parametrize("name", FILTERS)
+def test_mass_mean_is_kept_in_range(name):
+    ys, us = _stream(20)
+    params = RobotParams()
+    # a wide mass prior and a guess on the lower bound: the mean must not leave the range
+    est = estimators.make(name, EstimatorSetup(), mass0=params.mass_min, p0_mass=20.0)
+    for e in _run(est, ys, us):
+        assert params.mass_min <= e.mass <= params.mass_max
+
+
+# --- in the runner -----------------------------------------------------------------------------
+def test_shadow_nominal_runs_ok_and_moves_the_mass():
+    case = dataclasses.replace(get_case("nominal"), horizon=1.0)
+    specs = [EstimatorSpec(n, n) for n in FILTERS]
+    results = simulate(case, specs, mode="shadow")
+    for r in results:
+        assert r.status == "ok", r.message
+        s = r.series
+        assert np.all(np.isfinite(s["x_hat"])) and np.all(np.isfinite(s["mass_hat"]))
+        assert np.all(np.isfinite(s["nees"])) and np.all(s["cov_diag"] > 0)
+        assert abs(s["mass_hat"][-1] - 6.0) < 0.5  # from 5 kg towards the true 6 kg
+        assert np.max(np.abs(s["x_hat"][100:, 3:] - s["x"][100:, 3:])) < 0.05
+        assert r.nan_samples == 0
+
+
+def test_runner_turns_a_covariance_failure_into_an_error_status(monkeypatch):
+    import estimators.ekf as ekf_module
+
+    real = ekf_module.ekf_predict
+
+    def broken(x, P, u, pa, dt, Q):
+        xn, Pn, Phi = real(x, P, u, pa, dt, Q)
+        return xn, Pn - 10.0 * np.eye(7), Phi
+
+    monkeypatch.setattr(ekf_module, "ekf_predict", broken)
+    case = dataclasses.replace(get_case("nominal"), horizon=0.05)
+    (r,) = simulate(case, [EstimatorSpec("ekf", "ekf")], mode="shadow")
+    assert r.status == "error"
+    assert "CovarianceError" in r.message and "positive definite" in r.message
