@@ -70,6 +70,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_report(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from reports.report import build_report
+
+    results = Path(args.results)
+    if not (results / "results.csv").exists():
+        raise SuiteError(f"--results {results}: no results.csv there (run `twsbr-bench run`)")
+    path = build_report(results, Path(args.out))
+    print(f"report written to {path}")
+    return 0
+
+
 def _cmd_check(args: argparse.Namespace) -> int:
     from benchmarks.gate import BASELINE, run_check
 
@@ -97,6 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="save every N-th sample of the time series (0: none)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--out", required=True, help="output folder")
+    report = sub.add_parser("report", help="markdown report with tables and figures")
+    report.add_argument("--results", required=True, help="folder written by `run`")
+    report.add_argument("--out", required=True, help="folder for REPORT.md and figures/")
     check = sub.add_parser("check", help="regression gate on estimator accuracy")
     check.add_argument("--baseline", help="baseline file (default benchmarks/baseline.toml)")
     check.add_argument("--update", action="store_true",
@@ -112,7 +128,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     np.seterr(all="ignore")
     parser = build_parser()
     args = parser.parse_args(argv)
-    commands = {"list": _cmd_list, "run": _cmd_run, "check": _cmd_check}
+    commands = {"list": _cmd_list, "run": _cmd_run, "report": _cmd_report,
+                "check": _cmd_check}
     try:
         return commands[args.command](args)
     except (CaseError, SuiteError, ValueError) as exc:

@@ -1,0 +1,8 @@
+"""Markdown report of a results folder: tables, the §9 claims, the §4 finding and figures.
+
+Entry point: :func:`reports.report.build_report` (``twsbr-bench report``).
+"""
+
+from reports.report import build_report
+
+__all__ = ["build_report"]

@@ -1,0 +1,445 @@
+"""Figures of the report (PNG, matplotlib Agg): the paper's Figs 2–16 and comparisons.
+
+The paper's figures (§7: nominal Figs 2–10, disturbance + noise Figs 11–13, delays Figs
+14–16) are redrawn from the saved series of the AHGO closed loop (lowest seed present, seed 0
+in the default suite). The comparison figures put every estimator of a case on one axis:
+mass estimates in shadow mode (identical data, §6) and tracking errors in closed loop. Each
+estimator keeps one colour throughout. A figure whose series are absent is skipped, with the
+reason.
+
+Figures are drawn on :class:`matplotlib.figure.Figure` objects with an Agg canvas (no pyplot,
+no global state) and saved without the ``Software`` PNG tag, so the files depend only on the
+data and the matplotlib version.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from benchmarks.batch import series_path
+from plant import RobotParams
+
+Series = Mapping[str, np.ndarray]
+DPI = 100
+#: Colours of the estimators known in advance; others get the remaining tab10 colours.
+FIXED_COLORS: dict[str, str] = {
+    "oracle": "black", "ahgo": "tab:blue", "ahgo_theta20": "tab:orange", "hgo": "tab:green",
+    "ekf": "tab:red", "ukf": "tab:purple",
+}
+_SPARE = ("tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
+TRUTH = {"color": "black", "lw": 1.2, "ls": "--"}
+REFERENCE = {"color": "0.45", "lw": 1.2, "ls": ":"}
+DELAY_COLORS = {"nominal": "0.5", "delay_5ms": "tab:blue", "delay_10ms": "tab:red"}
+DELAY_LABELS = {"nominal": "no delay (nominal)", "delay_5ms": "delay 5 ms",
+                "delay_10ms": "delay 10 ms"}
+
+
+@dataclass(frozen=True)
+class FigureEntry:
+    """A figure of the report: file name, caption, group and where it was written.
+
+    ``path`` is ``None`` when the figure was skipped; ``missing`` then says why.
+    """
+
+    name: str
+    caption: str
+    group: str
+    path: Path | None = None
+    missing: str = ""
+
+
+class SeriesStore:
+    """Load (and cache) ``series/<case>__<estimator>__<mode>__<seed>.npz`` as float64 arrays.
+
+    Calling it with ``(case, estimator, mode, seed)`` returns the arrays, or ``None`` when the
+    file is absent or unreadable; it is a :data:`reports.claims.SeriesLoader`.
+    """
+
+    def __init__(self, results_dir: Path) -> None:
+        self.results_dir = Path(results_dir)
+        self._cache: dict[tuple[str, str, str, int], dict[str, np.ndarray] | None] = {}
+
+    def __call__(self, case: str, estimator: str, mode: str,
+                 seed: int) -> dict[str, np.ndarray] | None:
+        """The series of one run, or ``None``."""
+        key = (str(case), str(estimator), str(mode), int(seed))
+        if key not in self._cache:
+            path = series_path(self.results_dir, *key)
+            try:
+                with np.load(path) as data:
+                    self._cache[key] = {k: np.asarray(data[k], dtype=np.float64)
+                                        for k in data.files}
+            except (OSError, ValueError, KeyError):
+                self._cache[key] = None
+        return self._cache[key]
+
+
+def estimator_colors(labels: Sequence[str]) -> dict[str, str]:
+    """A colour per estimator label: fixed for the known ones, spare colours in order after."""
+    out, spare = {}, iter(_SPARE * (1 + len(labels) // len(_SPARE)))
+    for lab in labels:
+        out[lab] = FIXED_COLORS.get(lab) or next(spare)
+    return out
+
+
+def derived_estimates(x_hat: np.ndarray, mass_hat: np.ndarray, x: np.ndarray, mass: np.ndarray,
+                      params: RobotParams) -> dict[str, np.ndarray]:
+    """Paper Fig. 10 (§5.1): ``L = (M - m_l) l / M`` and ``I3(psi, M)`` of §2, estimated and true.
+
+    Returns
+    -------
+    dict
+        ``L_hat``, ``L`` (m) and ``I3_hat``, ``I3`` (kg m²).
+    """
+    p = params
+
+    def i3(psi: np.ndarray, m: np.ndarray) -> np.ndarray:
+        return (p.K_l + (m - p.m_l) * p.l**2 * np.sin(psi) ** 2 + 2 * p.K_w
+                + (p.m_w + p.J_w / p.R**2) * p.D**2 / 2)
+
+    return {"L_hat": (mass_hat - p.m_l) * p.l / mass_hat, "L": (mass - p.m_l) * p.l / mass,
+            "I3_hat": i3(x_hat[:, 1], mass_hat), "I3": i3(x[:, 1], mass)}
+
+
+def new_figure(nrows: int = 1, height: float = 3.2, width: float = 7.0) -> tuple[Figure, list]:
+    """A figure with ``nrows`` stacked axes sharing the time axis, on an Agg canvas."""
+    fig = Figure(figsize=(width, 0.6 + height * nrows if nrows > 1 else height), dpi=DPI,
+                 layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, 1, sharex=True, squeeze=False)[:, 0]
+    for ax in axes:
+        ax.grid(True, lw=0.4, alpha=0.5)
+    axes[-1].set_xlabel("time t (s)")
+    return fig, list(axes)
+
+
+def save_figure(fig: Figure, path: Path) -> Path:
+    """Write ``fig`` as PNG at :data:`DPI` without the ``Software`` tag; return ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DPI, metadata={"Software": None})
+    return path
+
+
+def _finish(ax: Axes, ylabel: str, title: str | None = None, legend: bool = True) -> None:
+    ax.set_ylabel(ylabel)
+    if title:
+        ax.set_title(title, fontsize=10)
+    if legend:
+        ax.legend(fontsize=8, loc="best")
+
+
+def _mass_limits(ax: Axes, curves: Sequence[np.ndarray], truth: np.ndarray) -> None:
+    """Y limits around the data, never wider than [0.5 min M, 1.6 max M].
+
+    A divergent or very noisy estimate would otherwise flatten the others; the axes then say
+    that values beyond the limits are cut.
+    """
+    vals = np.concatenate([c[np.isfinite(c)] for c in [*curves, truth]])
+    lo_cap, hi_cap = 0.5 * np.nanmin(truth), 1.6 * np.nanmax(truth)
+    lo, hi = max(vals.min(), lo_cap), min(vals.max(), hi_cap)
+    pad = 0.08 * (hi - lo) if hi > lo else 0.5
+    ax.set_ylim(lo - pad, hi + pad)
+    if vals.min() < lo - pad or vals.max() > hi + pad:
+        ax.text(0.99, 0.02, f"axis cut: estimates span [{vals.min():.3g}, {vals.max():.3g}] kg",
+                transform=ax.transAxes, ha="right", va="bottom", fontsize=7, color="0.3")
+
+
+# ---------------------------------------------------------------------- paper figures 2-10
+
+
+Builder = Callable[[], Figure | str]
+
+
+def _paper_nominal(s: Series, label: str, color: str, params: RobotParams) -> dict[str, Builder]:
+    t, x, xh, qr, qdr = s["t"], s["x"], s["x_hat"], s["q_r"], s["qd_r"]
+    est = {"color": color, "lw": 1.2, "label": f"estimate ({label})"}
+    true = {"color": "black", "lw": 1.2, "label": "true"}
+
+    def fig02() -> Figure:
+        fig, (ax,) = new_figure()
+        ax.plot(t, qr[:, 0], **REFERENCE, label="reference x_r")
+        ax.plot(t, x[:, 0], **true)
+        ax.plot(t, xh[:, 0], **{**est, "ls": "--"})
+        _finish(ax, "x (m)", "Fig. 2: displacement x and its reference")
+        return fig
+
+    def fig03() -> Figure:
+        fig, (ax,) = new_figure()
+        ax.plot(t, qr[:, 1], **REFERENCE, label="reference psi_r = 0")
+        ax.plot(t, x[:, 1], **true)
+        ax.plot(t, xh[:, 1], **{**est, "ls": "--"})
+        _finish(ax, "pitch psi (rad)", "Fig. 3: pitch angle psi")
+        return fig
+
+    def fig04() -> Figure:
+        fig, (ax,) = new_figure()
+        ax.plot(t, qr[:, 2], **REFERENCE, label="reference delta_r")
+        ax.plot(t, x[:, 2], **true)
+        ax.plot(t, xh[:, 2], **{**est, "ls": "--"})
+        _finish(ax, "yaw delta (rad)", "Fig. 4: yaw angle delta and its reference")
+        return fig
+
+    def velocity(i: int, name: str, unit: str, title: str) -> Builder:
+        def build() -> Figure:
+            fig, (ax,) = new_figure()
+            ax.plot(t, qdr[:, i], **REFERENCE, label=f"reference {name}_r")
+            ax.plot(t, x[:, 3 + i], **true)
+            ax.plot(t, xh[:, 3 + i], **{**est, "ls": "--"})
+            _finish(ax, f"{name} ({unit})", title)
+            return fig
+        return build
+
+    def fig08() -> Figure:
+        fig, (ax,) = new_figure()
+        ax.plot(t, s["mass"], **TRUTH, label="true M")
+        ax.plot(t, s["mass_hat"], color=color, lw=1.4, label=f"rhô ({label})")
+        _mass_limits(ax, [s["mass_hat"]], s["mass"])
+        _finish(ax, "body mass (kg)", "Fig. 8: mass estimate rhô and true M")
+        return fig
+
+    def fig09() -> Figure:
+        fig, axes = new_figure(2, height=2.4)
+        axes[0].plot(t, s["u"][:, 0], color=color, lw=1.0, label="tau_psi")
+        _finish(axes[0], "tau_psi (N m)", "Fig. 9: control inputs")
+        axes[1].plot(t, s["u"][:, 1], color=color, lw=1.0, label="tau_delta")
+        _finish(axes[1], "tau_delta (N m)")
+        return fig
+
+    def fig10() -> Figure:
+        d = derived_estimates(xh, s["mass_hat"], x, s["mass"], params)
+        fig, axes = new_figure(2, height=2.4)
+        axes[0].plot(t, d["I3"], **TRUTH, label="true I3(psi, M)")
+        axes[0].plot(t, d["I3_hat"], color=color, lw=1.2, label="Î3 = I3(psî, rhô)")
+        _finish(axes[0], "I3 (kg m²)", "Fig. 10(a): yaw inertia I3")
+        axes[1].plot(t, d["L"], **TRUTH, label="true L = (M - m_l) l / M")
+        axes[1].plot(t, d["L_hat"], color=color, lw=1.2, label="L̂ = (rhô - m_l) l / rhô")
+        _finish(axes[1], "L (m)", "Fig. 10(b): height of the centre of mass L")
+        return fig
+
+    return {
+        "fig02_x_tracking": fig02, "fig03_psi": fig03, "fig04_delta_tracking": fig04,
+        "fig05_x_velocity": velocity(0, "x'", "m/s", "Fig. 5: linear velocity x' and the "
+                                                     "trapezoid reference"),
+        "fig06_psi_velocity": velocity(1, "psi'", "rad/s", "Fig. 6: pitch rate psi'"),
+        "fig07_delta_velocity": velocity(2, "delta'", "rad/s", "Fig. 7: yaw rate delta'"),
+        "fig08_mass": fig08, "fig09_inputs": fig09, "fig10_inertia_com": fig10,
+    }
+
+
+PAPER_NOMINAL_CAPTIONS = {
+    "fig02_x_tracking": "x, its estimate and the reference x_r (paper Fig. 2)",
+    "fig03_psi": "pitch psi and its estimate; the reference is upright (paper Fig. 3)",
+    "fig04_delta_tracking": "yaw delta, its estimate and the step reference (paper Fig. 4)",
+    "fig05_x_velocity": "x' true and estimated against the trapezoid reference x_r' (paper "
+                        "Fig. 5)",
+    "fig06_psi_velocity": "pitch rate psi' and its estimate (paper Fig. 6)",
+    "fig07_delta_velocity": "yaw rate delta' and its estimate (paper Fig. 7)",
+    "fig08_mass": "mass estimate rhô against the true M (paper Fig. 8)",
+    "fig09_inputs": "inputs tau_psi and tau_delta (paper Fig. 9)",
+    "fig10_inertia_com": "derived estimates Î3 and L̂ against their true values (paper "
+                         "Fig. 10)",
+}
+
+
+# --------------------------------------------------------------------- paper figures 11-16
+
+
+def _z(i: int, curves: Mapping[str, object]) -> float:
+    """Drawing order: the first curve on top (a noisier later one must not hide it)."""
+    return 2.0 + len(curves) - i
+
+
+def _tracking_errors(axes: Sequence[Axes], curves: Mapping[str, tuple[Series, str]],
+                     title: str) -> None:
+    for i, (lab, (s, color)) in enumerate(curves.items()):
+        e = s["x"][:, :3] - s["q_r"]
+        kw = {"color": color, "lw": 1.0, "label": lab, "zorder": _z(i, curves)}
+        axes[0].plot(s["t"], e[:, 0], **kw)
+        axes[1].plot(s["t"], s["x"][:, 1], **kw)
+        axes[2].plot(s["t"], e[:, 2], **kw)
+    _finish(axes[0], "x - x_r (m)", title)
+    _finish(axes[1], "psi (rad)", legend=False)
+    _finish(axes[2], "delta - delta_r (rad)", legend=False)
+
+
+def _masses(ax: Axes, curves: Mapping[str, tuple[Series, str]], title: str) -> None:
+    truth = next(iter(curves.values()))[0]
+    ax.plot(truth["t"], truth["mass"], **TRUTH, label="true M")
+    for i, (lab, (s, color)) in enumerate(curves.items()):
+        ax.plot(s["t"], s["mass_hat"], color=color, lw=1.0, label=lab, alpha=0.9,
+                zorder=_z(i, curves))
+    _mass_limits(ax, [s["mass_hat"] for s, _ in curves.values()], truth["mass"])
+    _finish(ax, "body mass (kg)", title)
+
+
+def _inputs(axes: Sequence[Axes], curves: Mapping[str, tuple[Series, str]], title: str) -> None:
+    for i, (lab, (s, color)) in enumerate(curves.items()):
+        kw = {"color": color, "lw": 0.8, "label": lab, "alpha": 0.85, "zorder": _z(i, curves)}
+        axes[0].plot(s["t"], s["u"][:, 0], **kw)
+        axes[1].plot(s["t"], s["u"][:, 1], **kw)
+    _finish(axes[0], "tau_psi (N m)", title)
+    _finish(axes[1], "tau_delta (N m)", legend=False)
+
+
+def _group_builders(curves: Mapping[str, tuple[Series, str]], what: str,
+                    figs: tuple[int, int, int], split_mass: bool = False) -> dict[str, Builder]:
+    """Tracking, mass and input figures of a group of runs (paper Figs 11–13 and 14–16).
+
+    ``split_mass`` draws one mass panel per run (paper Fig. 12(a), 12(b)) instead of one axis.
+    """
+    def track() -> Figure:
+        fig, axes = new_figure(3, height=2.0)
+        _tracking_errors(axes, curves, f"Fig. {figs[0]}: tracking, {what}")
+        return fig
+
+    def mass() -> Figure:
+        if not split_mass or len(curves) < 2:
+            fig, (ax,) = new_figure()
+            _masses(ax, curves, f"Fig. {figs[1]}: mass estimates, {what}")
+            return fig
+        fig, axes = new_figure(len(curves), height=2.4)
+        for i, (ax, (lab, curve)) in enumerate(zip(axes, curves.items(), strict=True)):
+            _masses(ax, {lab: curve}, f"Fig. {figs[1]}({'abcdefgh'[i]}): mass estimate, "
+                                      f"{what}, {lab}")
+        lims = [ax.get_ylim() for ax in axes]
+        for ax in axes:
+            ax.set_ylim(min(lo for lo, _ in lims), max(hi for _, hi in lims))
+        return fig
+
+    def inputs() -> Figure:
+        fig, axes = new_figure(2, height=2.4)
+        _inputs(axes, curves, f"Fig. {figs[2]}: control inputs, {what}")
+        return fig
+
+    return {"track": track, "mass": mass, "inputs": inputs}
+
+
+# ----------------------------------------------------------------------------- assembling
+
+
+def first_seed(df: pd.DataFrame, case: str, estimator: str, mode: str) -> int:
+    """The lowest seed of (case, estimator, mode) in ``df`` (0 when there is none)."""
+    sel = ((df["case"].astype(str) == case) & (df["estimator"].astype(str) == estimator)
+           & (df["mode"].astype(str) == mode))
+    seeds = df.loc[sel, "seed"]
+    return int(seeds.min()) if len(seeds) else 0
+
+
+def make_figures(df: pd.DataFrame, store: SeriesStore, fig_dir: Path,
+                 params: RobotParams | None = None,
+                 estimator: str = "ahgo", high_gain: str = "ahgo_theta20") -> list[FigureEntry]:
+    """Draw every figure of the report into ``fig_dir``; return them in report order.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The results table (decides which runs exist and their seeds).
+    store : SeriesStore
+        Loader of the saved series.
+    fig_dir : pathlib.Path
+        Output folder of the PNG files.
+    params : RobotParams, optional
+        Known parameters for the derived estimates of Fig. 10 (default: ``RobotParams()``).
+    estimator, high_gain : str
+        Labels of the AHGO at θ = 10 and θ = 20.
+    """
+    params = params or RobotParams()
+    labels = list(dict.fromkeys(str(e) for e in df["estimator"])) if not df.empty else []
+    colors = estimator_colors(labels)
+    entries: list[FigureEntry] = []
+
+    def get(case: str, est: str, mode: str) -> Series | None:
+        return store(case, est, mode, first_seed(df, case, est, mode))
+
+    def emit(name: str, caption: str, group: str, build: Builder | None, why: str = "") -> None:
+        if build is None:
+            entries.append(FigureEntry(name, caption, group, None, why))
+            return
+        fig = build()
+        if isinstance(fig, str):
+            entries.append(FigureEntry(name, caption, group, None, fig))
+            return
+        entries.append(FigureEntry(name, caption, group, save_figure(fig, fig_dir / f"{name}.png")))
+
+    # nominal, Figs 2-10
+    nominal = get("nominal", estimator, "closed")
+    color = colors.get(estimator, FIXED_COLORS["ahgo"])
+    seed = first_seed(df, "nominal", estimator, "closed")
+    builders = _paper_nominal(nominal, estimator, color, params) if nominal else {}
+    for name, caption in PAPER_NOMINAL_CAPTIONS.items():
+        emit(name, f"{caption}; {estimator} closed loop, nominal, seed {seed}.", "paper",
+             builders.get(name), f"series of nominal/{estimator}/closed missing")
+
+    # disturbance + noise, Figs 11-13
+    noise: dict[str, tuple[Series, str]] = {}
+    for est, theta in ((estimator, 10), (high_gain, 20)):
+        s = get("disturbance_noise", est, "closed")
+        if s is not None:
+            noise[f"{est} (θ = {theta})"] = (s, colors.get(est, FIXED_COLORS.get(est, "C0")))
+    why = f"series of disturbance_noise/{{{estimator}, {high_gain}}}/closed missing"
+    group = (_group_builders(noise, "disturbance + noise", (11, 12, 13), split_mass=True)
+             if noise else {})
+    suffix = ("closed loop, disturbance_noise, seed "
+              f"{first_seed(df, 'disturbance_noise', estimator, 'closed')}")
+    emit("fig11_noise_tracking", f"tracking errors x - x_r, psi, delta - delta_r at θ = 10 and "
+         f"θ = 20 (paper Fig. 11); {suffix}.", "paper", group.get("track"), why)
+    emit("fig12_noise_mass", f"mass estimates at θ = 10 and θ = 20 (paper Fig. 12); {suffix}.",
+         "paper", group.get("mass"), why)
+    emit("fig13_noise_inputs", f"inputs at θ = 10 and θ = 20 (paper Fig. 13); {suffix}.",
+         "paper", group.get("inputs"), why)
+
+    # delays, Figs 14-16
+    delay: dict[str, tuple[Series, str]] = {}
+    for case in ("nominal", "delay_5ms", "delay_10ms"):
+        s = get(case, estimator, "closed")
+        if s is not None:
+            delay[DELAY_LABELS[case]] = (s, DELAY_COLORS[case])
+    has_delay = any(c != DELAY_LABELS["nominal"] for c in delay)
+    why = f"series of delay_5ms/{estimator}/closed and delay_10ms/{estimator}/closed missing"
+    group = _group_builders(delay, "delays on y and u", (14, 15, 16)) if has_delay else {}
+    suffix = f"{estimator} closed loop, nominal against delays of 5 and 10 ms on y and u"
+    emit("fig14_delay_tracking", f"tracking errors with delays (paper Fig. 14); {suffix}.",
+         "paper", group.get("track"), why)
+    emit("fig15_delay_mass", f"mass estimates with delays (paper Fig. 15); {suffix}.", "paper",
+         group.get("mass"), why)
+    emit("fig16_delay_inputs", f"inputs with delays (paper Fig. 16); {suffix}.", "paper",
+         group.get("inputs"), why)
+
+    # comparisons per case
+    cases = list(dict.fromkeys(str(c) for c in df["case"])) if not df.empty else []
+    for case in cases:
+        in_case = df[df["case"].astype(str) == case]
+        ests = list(dict.fromkeys(str(e) for e in in_case["estimator"]))
+        shadow = {e: (s, colors[e]) for e in ests if e != "oracle"
+                  and (s := get(case, e, "shadow")) is not None}
+        closed = {e: (s, colors[e]) for e in ests if (s := get(case, e, "closed")) is not None}
+
+        def cmp_mass(case: str = case, shadow: dict = shadow) -> Figure:
+            fig, (ax,) = new_figure()
+            _masses(ax, shadow, f"{case}: mass estimates, shadow mode (identical data)")
+            return fig
+
+        def cmp_track(case: str = case, closed: dict = closed) -> Figure:
+            fig, (ax,) = new_figure()
+            for i, (lab, (s, c)) in enumerate(closed.items()):
+                ax.plot(s["t"], s["x"][:, 0] - s["q_r"][:, 0], color=c, lw=1.0, label=lab,
+                        zorder=_z(i, closed))
+            _finish(ax, "x - x_r (m)", f"{case}: tracking error x - x_r, closed loop")
+            return fig
+
+        emit(f"cmp_mass_{case}", f"{case}: mass estimate of every estimator on the same data "
+             f"(shadow mode, seed {first_seed(df, case, ests[0], 'shadow')}); the oracle is "
+             "the truth.", "comparison", cmp_mass if shadow else None,
+             f"no shadow series of {case}")
+        emit(f"cmp_track_{case}", f"{case}: tracking error x - x_r with each estimator in the "
+             f"loop (closed loop, seed {first_seed(df, case, ests[0], 'closed')}).",
+             "comparison", cmp_track if closed else None, f"no closed-loop series of {case}")
+    return entries

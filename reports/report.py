@@ -1,0 +1,324 @@
+"""Build ``REPORT.md`` and its figures from a results folder (model.md §4, §6–§9).
+
+A results folder is what ``twsbr-bench run --out DIR`` writes: ``results.csv``,
+``manifest.json`` and ``series/*.npz``. Any set of cases and estimators is accepted; a table,
+claim or figure whose rows are absent says so instead of failing.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from benchmarks.batch import read_results
+from plant import RobotParams
+from reports import claims as claims_mod
+from reports.claims import ClaimResult, ControllerRow
+from reports.figures import FigureEntry, SeriesStore, make_figures
+from reports.tables import (
+    MODE_TITLES,
+    case_table,
+    failed_runs_table,
+    fmt,
+    markdown_table,
+    nees_table,
+    ordered,
+    summary_table,
+)
+
+#: The section headings of ``REPORT.md``, in order.
+SECTIONS: tuple[str, ...] = (
+    "1. What was run",
+    "2. Robot parameters",
+    "3. Summary",
+    "4. Claims of the paper (§9)",
+    "5. Controller finding (§4)",
+    "6. Runs that did not finish",
+    "7. Per-case results",
+    "8. Estimator consistency (NEES)",
+    "9. Figures",
+)
+#: Units and meaning of the :class:`plant.RobotParams` fields (§1).
+PARAM_INFO: dict[str, tuple[str, str]] = {
+    "m_w": ("kg", "mass of one wheel"), "R": ("m", "wheel radius"),
+    "D": ("m", "distance between the wheels' contact patches"),
+    "J_w": ("kg m²", "wheel spin inertia"), "K_w": ("kg m²", "wheel inertia about a diameter"),
+    "m_l": ("kg", "lower body mass (centre of mass on the axle)"),
+    "J_l": ("kg m²", "lower body pitch inertia about the axle"),
+    "K_l": ("kg m²", "lower body yaw inertia"), "l": ("m", "height of the payload on the stem"),
+    "g": ("m/s²", "gravity"), "mass_min": ("kg", "lowest admissible M"),
+    "mass_max": ("kg", "highest admissible M"),
+}
+_OUR_FIGURE = re.compile(r"^(fig\d\d_|cmp_).*\.png$")
+
+
+def read_manifest(results_dir: Path) -> dict[str, Any]:
+    """``manifest.json`` of a results folder; ``{}`` when absent or unreadable."""
+    try:
+        return json.loads((Path(results_dir) / "manifest.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+
+
+def _code(v: object) -> str:
+    return f"`{v}`"
+
+
+def _estimator_options(df: pd.DataFrame, manifest: Mapping[str, Any]) -> dict[str, str]:
+    """``label -> "name, options"`` from the manifest, completed by the options column."""
+    out: dict[str, str] = {}
+    for label, spec in (manifest.get("estimators") or {}).items():
+        opts = spec.get("options") or {}
+        out[label] = json.dumps({"name": spec.get("name", label), **opts}, sort_keys=True)
+    if "options" in df:
+        for label, opts in zip(df["estimator"].astype(str), df["options"], strict=True):
+            if label not in out and isinstance(opts, str) and opts:
+                out[label] = opts
+    return out
+
+
+def section_run(df: pd.DataFrame, manifest: Mapping[str, Any], results_dir: Path) -> list[str]:
+    """§1 of the report: suite, cases, estimators, modes, seeds, dates and versions."""
+    lines = [f"## {SECTIONS[0]}", ""]
+    suite = manifest.get("suite_file")
+    if suite:
+        lines.append(f"- suite file: {_code(suite)}, sha256 {_code(manifest.get('suite_sha256'))}")
+    else:
+        lines.append("- suite file: none (runs given by command-line flags)")
+    lines += [f"- results folder: {_code(results_dir)}; {len(df)} rows "
+              f"(planned in the last session: {manifest.get('rows_planned', '—')})",
+              f"- root seed: {manifest.get('root_seed', '—')}; controller gains: "
+              f"{_code(manifest.get('controller_gains', '—'))}",
+              f"- modes: {', '.join(ordered(df['mode'])) or '—'} (§6: closed loop = the "
+              "estimator feeds the controller; shadow = the controller runs on the oracle and "
+              "every estimator sees the same data)",
+              f"- started {manifest.get('started', '—')}, ended {manifest.get('ended', '—')} "
+              f"({len(manifest.get('sessions', []))} session(s))"]
+    versions = manifest.get("versions") or {}
+    if versions:
+        lines.append("- versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()))
+    lines.append(f"- git commit: {_code(manifest.get('git_commit', 'unknown'))}")
+    machine = manifest.get("machine") or {}
+    if machine:
+        lines.append("- machine: " + ", ".join(f"{k} {v}" for k, v in machine.items() if v))
+    case_info = {v.get("name", k): v for k, v in (manifest.get("cases") or {}).items()}
+    rows = []
+    for case in ordered(df["case"]):
+        info = case_info.get(case, {})
+        seeds = sorted({int(s) for s in df.loc[df["case"].astype(str) == case, "seed"]})
+        seed_text = (f"{seeds[0]}–{seeds[-1]}" if len(seeds) > 2 and seeds == list(
+            range(seeds[0], seeds[-1] + 1)) else ", ".join(map(str, seeds)))
+        rows.append([case, info.get("description", "—"), fmt(info.get("horizon")),
+                     fmt(info.get("dt")), fmt(info.get("initial_mass_estimate")), seed_text])
+    lines += ["", "Cases (§7):", "",
+              markdown_table(["case", "description", "horizon (s)", "dt (s)", "rhô(0) (kg)",
+                              "seeds"], rows, ["l", "l", "r", "r", "r", "l"]) if rows
+              else "(no rows)", ""]
+    opts = _estimator_options(df, manifest)
+    labels = [e for e in opts if e in set(df["estimator"].astype(str))]
+    labels += [e for e in ordered(df["estimator"]) if e not in labels]
+    est_rows = [[e, _code(opts.get(e, "—"))] for e in labels]
+    lines += ["Estimators (§5) and their options (defaults otherwise):", "",
+              markdown_table(["estimator", "name and options"], est_rows, ["l", "l"]) if est_rows
+              else "(no rows)", ""]
+    return lines
+
+
+def section_params(params: RobotParams) -> list[str]:
+    """§2 of the report: the robot parameters (ours, not the paper's Table 1)."""
+    rows = [[k, fmt(v), *PARAM_INFO.get(k, ("", ""))] for k, v in params.to_dict().items()]
+    return [f"## {SECTIONS[1]}", "",
+            "**The paper's Table 1 of parameters is not recoverable from the text we have: these "
+            "parameters are ours** (`plant.RobotParams` defaults, model.md §1). The unknown "
+            "parameter is the body mass M = m_l + m_u (true 6 kg, rhô(0) = 5 kg in the "
+            "paper's cases).", "",
+            markdown_table(["symbol", "value", "unit", "meaning"], rows, ["l", "r", "l", "l"]),
+            ""]
+
+
+def section_summary(df: pd.DataFrame) -> list[str]:
+    """§3 of the report: headline metrics per case and estimator, one table per mode."""
+    lines = [f"## {SECTIONS[2]}", "",
+             "Mean ± std over the seeds whose status is ok (std only with several seeds); "
+             "`ok/total` counts every run. x RMS is the RMS of x - x_r, abs psi max the largest "
+             "pitch, mass err end the final |rhô - M| / M, mass settle the last time rhô leaves "
+             "the ±2 % band (∞: outside it at the end), µs/update the mean compute time of one "
+             "estimator update (§8).", ""]
+    for mode in ordered(df["mode"]):
+        table = summary_table(df, mode)
+        if table:
+            lines += [f"### {MODE_TITLES.get(mode, mode)}", "", table, ""]
+    if df.empty:
+        lines += ["(no rows)", ""]
+    return lines
+
+
+def section_claims(results: list[ClaimResult]) -> list[str]:
+    """§4 of the report: the claims table."""
+    rows = [[c.claim, c.statement, c.definition, c.measured, f"**{c.verdict}**"]
+            for c in results]
+    return [f"## {SECTIONS[3]}", "",
+            "Each claim of the paper made quantitative (the test column is the definition "
+            "used). *not measured*: a row the test needs is absent from these results. A claim "
+            "that a method works does not hold when one of its runs did not finish. "
+            "\"worst seed\" is the largest value over the seeds; \"mean\" the mean over seeds.",
+            "",
+            markdown_table(["claim", "the paper says", "test", "measured", "verdict"], rows,
+                           ["l", "l", "l", "l", "l"]), ""]
+
+
+def section_controller(rows: list[ControllerRow], df: pd.DataFrame) -> list[str]:
+    """§5 of the report: the isotropic-gain finding of §4 with its numbers."""
+    table = []
+    for r in rows:
+        lam = fmt(r.lam) if r.gains == "isotropic" else "—"
+        # finite differences split a repeated eigenvalue by ~sqrt(h): not an oscillation
+        ev = ", ".join(f"{z.real:.3g}" + (f"{z.imag:+.3g}j"
+                                          if abs(z.imag) > 1e-4 * max(1.0, abs(z)) else "")
+                       for z in r.eigenvalues)
+        run = f"{r.status} at t = {fmt(r.t_end)} s" if r.status else "—"
+        table.append([r.gains, lam, f"{r.max_real:+.4g}", ev, run])
+    iso = [r.max_real for r in rows if r.gains == "isotropic"]
+    lqr = [r for r in rows if r.gains == "lqr"]
+    lines = [f"## {SECTIONS[4]}", "",
+             "With the paper's isotropic gains Kp = λ² I, Kd = 2λ I the G⁺ law of §4 leaves the "
+             "direction orthogonal to [g11, g21] unactuated, and gravity makes it unstable. "
+             "Measured here with the exact state and mass (the oracle): the eigenvalues of the "
+             "central-difference Jacobian of the closed loop X -> X' at upright rest "
+             "(M = 6 kg, reference at rest), and a closed-loop oracle run of `nominal` "
+             "(20 s; diverged = |psi| > 1 rad).", "",
+             markdown_table(["gains", "λ (1/s)", "max Re(eig) (1/s)", "eigenvalues (1/s)",
+                             "oracle run on nominal"], table, ["l", "r", "r", "l", "l"]), ""]
+    if iso:
+        lines.append(
+            f"Largest real part with isotropic gains: {min(iso):+.4g} to {max(iso):+.4g} rad/s "
+            f"over λ in {{{', '.join(fmt(r.lam) for r in rows if r.gains == 'isotropic')}}}: "
+            f"{'independent of λ' if max(iso) - min(iso) < 1e-3 * abs(max(iso)) else 'varies'}"
+            f" (model.md §4 expects about +1 rad/s). With the default LQR gains: "
+            + (f"{lqr[0].max_real:+.4g} rad/s ({'stable' if lqr[0].max_real < 0 else 'unstable'})"
+               if lqr else "—") + ".")
+    oracle = df[(df["case"].astype(str) == "nominal") & (df["estimator"].astype(str) == "oracle")
+                & (df["mode"].astype(str) == "closed")] if not df.empty else df
+    if not oracle.empty:
+        r = oracle.iloc[0]
+        lines.append(f"The oracle with LQR gains on `nominal` (results above): status {r.status},"
+                     f" track_x_rms = {fmt(r.track_x_rms)} m, track_x_max = "
+                     f"{fmt(r.track_x_max)} m, psi_max = {fmt(r.psi_max)} rad.")
+    return [*lines, ""]
+
+
+def section_failed(df: pd.DataFrame) -> list[str]:
+    """§6 of the report: runs whose status is not ok, with their message."""
+    table = failed_runs_table(df)
+    body = table if table else f"All {len(df)} runs finished with status ok."
+    return [f"## {SECTIONS[5]}", "",
+            "Status (§8): diverged (|psi| > 1 rad or a non-finite value, with its time) or error "
+            "(an exception, with its message). Their metrics cover the part before the end and "
+            "are left out of the means.", "", body, ""]
+
+
+def section_cases(df: pd.DataFrame, manifest: Mapping[str, Any]) -> list[str]:
+    """§7 of the report: every metric column, mean ± std over the ok seeds, per case and mode."""
+    lines = [f"## {SECTIONS[6]}", "",
+             "Every metric column of `results.csv` (§8): mean ± std over the seeds with status "
+             "ok. Velocity errors are taken for t >= 1 s, the mass RMS error for t >= 5 s, the "
+             "mass std for t >= 10 s; NEES only for estimators with a covariance.", ""]
+    descr = {v.get("name", k): v.get("description", "")
+             for k, v in (manifest.get("cases") or {}).items()}
+    for case in ordered(df["case"]):
+        lines += [f"### {case}", ""]
+        if descr.get(case):
+            lines += [descr[case], ""]
+        for mode in ordered(df["mode"]):
+            table = case_table(df, case, mode)
+            if table:
+                lines += [f"#### {case}, {MODE_TITLES.get(mode, mode)}", "", table, ""]
+    return lines
+
+
+def section_nees(df: pd.DataFrame, store: SeriesStore) -> list[str]:
+    """§8 of the report: NEES of the estimators with a covariance against chi-square bounds."""
+    table = nees_table(df, store)
+    body = table if table else ("No estimator with a covariance (EKF, UKF) in these results.")
+    return [f"## {SECTIONS[7]}", "",
+            "NEES of z = [X; M] (7 dof), averaged over the seeds at each saved sample, against "
+            "the two-sided 95 % bounds of chi²(7 N) / N for N seeds (§8); a consistent filter "
+            "stays inside about 95 % of the time.", "", body, ""]
+
+
+def section_figures(entries: list[FigureEntry]) -> list[str]:
+    """§9 of the report: embedded figures with a caption each, and the skipped ones."""
+    lines = [f"## {SECTIONS[8]}", ""]
+    titles = {"paper": "Paper figures (AHGO closed loop)",
+              "comparison": "Comparisons between estimators"}
+    number = 0
+    for group, title in titles.items():
+        lines += [f"### {title}", ""]
+        for e in (e for e in entries if e.group == group):
+            if e.path is None:
+                lines += [f"- `{e.name}` not drawn: {e.missing}.", ""]
+                continue
+            number += 1
+            lines += [f"![{e.name}](figures/{e.path.name})", "",
+                      f"*Figure {number}: {e.caption}*", ""]
+    return lines
+
+
+def build_report(results_dir: Path, out_dir: Path) -> Path:
+    """Write ``out_dir/REPORT.md`` and ``out_dir/figures/*.png`` for a results folder.
+
+    Parameters
+    ----------
+    results_dir : pathlib.Path
+        Folder written by ``twsbr-bench run`` (``results.csv``, ``manifest.json``,
+        ``series/``).
+    out_dir : pathlib.Path
+        Output folder (created). Figures of a previous report there are replaced.
+
+    Returns
+    -------
+    pathlib.Path
+        The path of ``REPORT.md``.
+
+    Raises
+    ------
+    FileNotFoundError
+        When ``results_dir/results.csv`` does not exist.
+    """
+    results_dir, out_dir = Path(results_dir), Path(out_dir)
+    csv_path = results_dir / "results.csv"
+    if not csv_path.exists():
+        raise FileNotFoundError(f"{csv_path}: no results.csv in this folder")
+    df = read_results(csv_path)
+    df["message"] = ["" if pd.isna(m) else str(m) for m in df["message"]]
+    manifest = read_manifest(results_dir)
+    store = SeriesStore(results_dir)
+    params = RobotParams()
+    fig_dir = out_dir / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    for old in fig_dir.iterdir():
+        if _OUR_FIGURE.match(old.name):
+            old.unlink()
+    entries = make_figures(df, store, fig_dir, params)
+    claim_rows = claims_mod.evaluate_claims(df, store)
+    controller_rows = claims_mod.controller_finding()
+    lines = ["# twsbr-bench report", "",
+             "State-and-mass estimators on a two-wheeled self-balancing robot: the adaptive "
+             "high-gain observer (AHGO) of Jmel et al. 2020 and its baselines, following "
+             "`model.md` (cited §N). Generated by `reports.build_report` from the results "
+             "folder below.", "",
+             *section_run(df, manifest, results_dir), *section_params(params),
+             *section_summary(df), *section_claims(claim_rows),
+             *section_controller(controller_rows, df), *section_failed(df),
+             *section_cases(df, manifest), *section_nees(df, store), *section_figures(entries)]
+    path = out_dir / "REPORT.md"
+    path.write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")
+    return path
+
+
+__all__ = ["SECTIONS", "build_report"]

@@ -1,0 +1,224 @@
+"""Markdown tables of a ``results.csv`` (model.md §8): a small renderer and the report's tables.
+
+Aggregates over seeds use the runs whose status is ``ok`` only: the metrics of a diverged run
+cover the part before divergence and are not comparable; such runs are counted in the
+``ok/total`` column and listed by :func:`failed_runs_table`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from benchmarks.metrics import METRICS
+
+#: Unit of every §8 metric column of ``results.csv``.
+METRIC_UNITS: dict[str, str] = {
+    "track_x_rms": "m", "track_x_max": "m", "psi_rms": "rad", "psi_max": "rad",
+    "track_delta_rms": "rad", "track_delta_max": "rad",
+    "vel_x_rms": "m/s", "vel_psi_rms": "rad/s", "vel_delta_rms": "rad/s",
+    "mass_final_err_kg": "kg", "mass_final_err_pct": "%", "mass_rms_err": "kg",
+    "mass_settle_s": "s", "mass_std_after10": "kg",
+    "tau_psi_rms": "N m", "tau_psi_max": "N m", "tau_delta_rms": "N m", "tau_delta_max": "N m",
+    "update_us_mean": "µs", "update_us_p95": "µs", "nan_samples": "samples", "nees_mean": "-",
+}
+#: Headline columns of the summary table (§8) and their headers.
+SUMMARY: tuple[tuple[str, str], ...] = (
+    ("track_x_rms", "x RMS (m)"),
+    ("psi_max", "abs psi max (rad)"),
+    ("mass_final_err_pct", "mass err end (%)"),
+    ("mass_settle_s", "mass settle (s)"),
+    ("update_us_mean", "µs/update"),
+)
+MODE_TITLES: dict[str, str] = {"closed": "closed loop", "shadow": "shadow"}
+
+
+def escape(cell: object) -> str:
+    """Text of a table cell: pipes escaped, line breaks removed."""
+    return str(cell).replace("|", "\\|").replace("\r", " ").replace("\n", " ")
+
+
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence[object]],
+                   align: Sequence[str] | None = None) -> str:
+    """Render a GitHub-flavoured markdown table.
+
+    Parameters
+    ----------
+    header : sequence of str
+        Column titles.
+    rows : iterable of sequences
+        Cells, converted with ``str`` and escaped; each row must have ``len(header)`` cells.
+    align : sequence of {"l", "r", "c"}, optional
+        Alignment per column (default: first column left, the others right).
+
+    Returns
+    -------
+    str
+        The table, one line per row, without a trailing newline.
+    """
+    n = len(header)
+    align = list(align) if align is not None else ["l", *["r"] * (n - 1)]
+    if len(align) != n:
+        raise ValueError(f"align has {len(align)} entries for {n} columns")
+    marks = {"l": ":---", "r": "---:", "c": ":---:"}
+    lines = ["| " + " | ".join(escape(h) for h in header) + " |",
+             "| " + " | ".join(marks[a] for a in align) + " |"]
+    for row in rows:
+        cells = list(row)
+        if len(cells) != n:
+            raise ValueError(f"row {cells!r} has {len(cells)} cells, expected {n}")
+        lines.append("| " + " | ".join(escape(c) for c in cells) + " |")
+    return "\n".join(lines)
+
+
+def fmt(value: object, digits: int = 4) -> str:
+    """A number with ``digits`` significant digits; ``—`` for NaN or None, ``∞`` for inf."""
+    if value is None:
+        return "—"
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        return str(int(value))
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return str(value)
+    if math.isnan(v):
+        return "—"
+    if math.isinf(v):
+        return "∞" if v > 0 else "-∞"
+    return f"{v:.{digits}g}"
+
+
+def mean_std(values: Iterable[float], digits: int = 4) -> str:
+    """``mean ± std`` over seeds (sample std, ``ddof = 1``); NaN values are left out.
+
+    Infinite values (a mass estimate that never settled, §8) are counted apart:
+    ``"1.2 ± 0.3 (+2 ∞)"``, or ``"∞"`` when every value is infinite.
+    """
+    v = np.asarray([float(x) for x in values], dtype=float)
+    v = v[~np.isnan(v)]
+    if v.size == 0:
+        return "—"
+    n_inf = int(np.isinf(v).sum())
+    finite = v[np.isfinite(v)]
+    if finite.size == 0:
+        return "∞"
+    mean = finite.mean()
+    text = fmt(mean, digits)
+    if finite.size > 1:
+        std = finite.std(ddof=1)
+        # round-off differences between identical runs are not a spread
+        text += f" ± {fmt(0.0 if std <= 1e-12 * abs(mean) else std, 2)}"
+    if n_inf:
+        text += f" (+{n_inf} ∞)"
+    return text
+
+
+def ordered(values: Iterable[object]) -> list[str]:
+    """Distinct values as strings, in order of first appearance (the plan's order)."""
+    return list(dict.fromkeys(str(v) for v in values))
+
+
+def status_counts(group: pd.DataFrame) -> str:
+    """``ok/total``, followed by the counts of the other statuses, e.g. ``"0/1 (1 diverged)"``."""
+    counts = group["status"].astype(str).value_counts()
+    text = f"{int(counts.get('ok', 0))}/{len(group)}"
+    others = [f"{int(c)} {s}" for s, c in counts.items() if s != "ok"]
+    return text + (f" ({', '.join(others)})" if others else "")
+
+
+def summary_table(df: pd.DataFrame, mode: str) -> str | None:
+    """Case x estimator table of the headline metrics of one ``mode`` (mean over ok seeds).
+
+    Returns ``None`` when ``df`` has no row of that mode.
+    """
+    sub = df[df["mode"].astype(str) == mode]
+    if sub.empty:
+        return None
+    rows = []
+    for case in ordered(sub["case"]):
+        in_case = sub[sub["case"].astype(str) == case]
+        for est in ordered(in_case["estimator"]):
+            group = in_case[in_case["estimator"].astype(str) == est]
+            ok = group[group["status"].astype(str) == "ok"]
+            rows.append([case, est, status_counts(group),
+                         *(mean_std(ok[col]) if col in ok else "—" for col, _ in SUMMARY)])
+    header = ["case", "estimator", "ok/total", *(title for _, title in SUMMARY)]
+    return markdown_table(header, rows, ["l", "l", *["r"] * (len(header) - 2)])
+
+
+def case_table(df: pd.DataFrame, case: str, mode: str) -> str | None:
+    """Every metric of ``results.csv`` (rows) per estimator (columns) of one case and mode.
+
+    Cells are mean ± std over the ok seeds. ``None`` when there is no such row.
+    """
+    sub = df[(df["case"].astype(str) == case) & (df["mode"].astype(str) == mode)]
+    if sub.empty:
+        return None
+    ests = ordered(sub["estimator"])
+    groups = {e: sub[sub["estimator"].astype(str) == e] for e in ests}
+    oks = {e: g[g["status"].astype(str) == "ok"] for e, g in groups.items()}
+    metrics = [m for m in METRICS if m in df.columns]
+    rows: list[list[object]] = [["status (ok/total)", "", *(status_counts(groups[e])
+                                                          for e in ests)]]
+    for m in metrics:
+        rows.append([m, METRIC_UNITS.get(m, ""), *(mean_std(oks[e][m]) for e in ests)])
+    return markdown_table(["metric", "unit", *ests], rows, ["l", "l", *["r"] * len(ests)])
+
+
+def failed_runs_table(df: pd.DataFrame) -> str | None:
+    """The runs whose status is not ok, with their time of end and message; ``None`` if none."""
+    bad = df[df["status"].astype(str) != "ok"]
+    if bad.empty:
+        return None
+    rows = [[r.case, r.estimator, r.mode, r.seed, r.status, fmt(r.t_end),
+             "" if pd.isna(r.message) else r.message] for r in bad.itertuples(index=False)]
+    return markdown_table(["case", "estimator", "mode", "seed", "status", "t_end (s)", "message"],
+                          rows, ["l", "l", "l", "r", "l", "r", "l"])
+
+
+#: Dimension of the NEES of the augmented state ``z = [X; M]`` (§5.3).
+NEES_DOF = 7
+
+
+def nees_bounds(n_seeds: int, dof: int = NEES_DOF, level: float = 0.95) -> tuple[float, float]:
+    """Two-sided ``level`` bounds of the NEES averaged over ``n_seeds`` runs (§8).
+
+    ``N * mean NEES`` is chi-square with ``N * dof`` degrees of freedom for a consistent filter.
+    """
+    from scipy.stats import chi2
+
+    a = (1.0 - level) / 2.0
+    n = int(n_seeds)
+    return float(chi2.ppf(a, n * dof) / n), float(chi2.ppf(1.0 - a, n * dof) / n)
+
+
+def nees_table(df: pd.DataFrame, load_series) -> str | None:
+    """Seed-averaged NEES per (case, estimator, mode) against its chi-square bounds (§8).
+
+    ``load_series(case, estimator, mode, seed)`` returns a run's arrays or ``None``; only runs
+    whose series hold ``nees`` count. Returns ``None`` when no run has one.
+    """
+    rows = []
+    for (case, est, mode), group in df.groupby(["case", "estimator", "mode"], sort=False):
+        curves = []
+        for seed in sorted(int(s) for s in group["seed"]):
+            s = load_series(str(case), str(est), str(mode), seed)
+            if s is not None and "nees" in s:
+                curves.append(np.asarray(s["nees"], dtype=float))
+        if not curves:
+            continue
+        n = min(len(c) for c in curves)
+        avg = np.mean(np.stack([c[:n] for c in curves]), axis=0)
+        avg = avg[np.isfinite(avg)]
+        lo, hi = nees_bounds(len(curves))
+        inside = float(np.mean((avg >= lo) & (avg <= hi))) if avg.size else float("nan")
+        rows.append([case, est, mode, len(curves), fmt(np.mean(avg) if avg.size else np.nan),
+                     fmt(np.median(avg) if avg.size else np.nan), f"[{fmt(lo)}, {fmt(hi)}]",
+                     f"{inside:.0%}" if np.isfinite(inside) else "—"])
+    if not rows:
+        return None
+    return markdown_table(["case", "estimator", "mode", "seeds", "mean NEES", "median NEES",
+                           "95 % bounds", "time inside"], rows, ["l", "l", "l", *["r"] * 5])
