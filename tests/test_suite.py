@@ -1,0 +1,80 @@
+"""Suite files: the default suite plans what the issue asks; broken ones name file and key."""
+
+import pytest
+
+from benchmarks.cli import main
+from benchmarks.plan import SuiteError, load_suite
+
+BASE = """
+root_seed = 3
+modes = ["closed", "shadow"]
+cases = ["nominal", "disturbance_noise"]
+[seeds]
+stochastic = 4
+deterministic = 1
+[estimators.ahgo]
+name = "ahgo"
+[estimators.ahgo_theta20]
+name = "ahgo"
+options = { theta = 20.0 }
+cases = ["disturbance_noise"]
+"""
+
+
+def test_default_suite_plan():
+    plan = load_suite("paper")
+    assert plan.root_seed == 2020 and plan.suite_sha256
+    labels = {s for j in plan.jobs for s in (sp.label for sp in j.specs)}
+    assert labels == {"ahgo", "ahgo_theta20", "hgo", "ekf", "ukf", "oracle"}
+    rows = {k for j in plan.jobs for k in j.keys()}
+    assert len(rows) == plan.n_rows  # no row twice
+    dn = {k[3] for k in rows if k[0] == "disturbance_noise"}
+    assert dn == set(range(10))
+    assert {k[3] for k in rows if k[0] == "nominal"} == {0}
+    assert not any(k[1] == "ahgo_theta20" and k[0] != "disturbance_noise" for k in rows)
+    assert {k[2] for k in rows} == {"closed", "shadow"}
+
+
+def test_seeds_and_shadow_grouping(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(BASE)
+    plan = load_suite(path)
+    shadow = [j for j in plan.jobs if j.mode == "shadow"]
+    # one shadow pass per (case, seed), carrying every estimator of that case
+    assert [(j.case, j.seed, len(j.specs)) for j in shadow] == (
+        [("nominal", 0, 1)] + [("disturbance_noise", s, 2) for s in range(4)])
+    assert plan.n_rows == 1 + 4 * 2 + 1 + 4 * 2
+
+
+@pytest.mark.parametrize(
+    ("edit", "key"),
+    [
+        (("root_seed = 3", "root_sed = 3"), "root_sed"),
+        (("modes = [\"closed\", \"shadow\"]", "modes = [\"open\"]"), "modes"),
+        (("cases = [\"nominal\", \"disturbance_noise\"]", "cases = [\"nominall\"]"), "cases"),
+        (("stochastic = 4", "stochastic = 0"), "seeds.stochastic"),
+        (("stochastic = 4", "stochastc = 4"), "seeds.stochastc"),
+        (("name = \"ahgo\"\n[estimators.ahgo_theta20]", "name = \"akf\"\n[estimators.ahgo_theta20]"),
+         "estimators.ahgo"),
+        (("options = { theta = 20.0 }", "options = { tehta = 20.0 }"), "estimators.ahgo_theta20"),
+        (("cases = [\"disturbance_noise\"]\n", "cases = [\"mass_step\"]\n"),
+         "estimators.ahgo_theta20.cases"),
+        (("options = { theta", "optons = { theta"), "estimators.ahgo_theta20.optons"),
+    ],
+)
+def test_broken_suite_names_file_and_key(tmp_path, edit, key):
+    text = BASE.replace(*edit)
+    assert text != BASE
+    path = tmp_path / "broken_suite.toml"
+    path.write_text(text)
+    with pytest.raises(SuiteError, match="broken_suite.toml") as info:
+        load_suite(path)
+    assert key in str(info.value)
+
+
+def test_broken_suite_on_the_command_line_exits_2(tmp_path, capsys):
+    path = tmp_path / "broken_suite.toml"
+    path.write_text(BASE.replace("root_seed = 3", "root_seed = -3"))
+    assert main(["run", "--suite", str(path), "--quiet", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "broken_suite.toml" in err and "root_seed" in err
