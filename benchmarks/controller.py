@@ -36,6 +36,15 @@ def control_law(xh, rho, q_r, qd_r, qdd_r, kp, kd, p, u_max):
     return u
 
 
+@jit
+def control_step(xh, rho, q_r, qd_r, qdd_r, c):
+    """:func:`control_law` with its constants packed in ``c = [kp (3), kd (3), p (10), u_max]``.
+
+    The per-sample entry point of :class:`TrackingController` (§4): fewer arguments to unbox.
+    """
+    return control_law(xh, rho, q_r, qd_r, qdd_r, c[0:3], c[3:6], c[6:16], c[16])
+
+
 def lqr_gains(
     mass: float,
     params: RobotParams,
@@ -107,6 +116,16 @@ class TrackingController:
         self._p = params.as_array()
         self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._iso = isotropic_gains(self.lam)
+        self._m_lo = float(params.mass_min)
+        self._m_hi = float(params.mass_max)
+        # packed constants of control_step per gain-cache key; the last key is kept at hand
+        self._packed: dict[int, np.ndarray] = {}
+        self._iso_packed = self._pack(self._iso)
+        self._last_key: int | None = None
+        self._last_packed = self._iso_packed
+
+    def _pack(self, gains: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        return np.concatenate([gains[0], gains[1], self._p, [self.torque_limit]])
 
     def clip_mass(self, mass: float) -> float:
         """The mass the law uses: the estimate clipped to the admissible range of §1."""
@@ -130,7 +149,25 @@ class TrackingController:
         qd_r: np.ndarray,
         qdd_r: np.ndarray,
     ) -> np.ndarray:
-        """Return ``u = [tau_psi, tau_delta]`` for the estimate ``(state, mass)`` and reference."""
-        mass = self.clip_mass(mass)
-        kp, kd = self.gains_at(mass)
-        return control_law(state, mass, q_r, qd_r, qdd_r, kp, kd, self._p, self.torque_limit)
+        """Return ``u = [tau_psi, tau_delta]`` for the estimate ``(state, mass)`` and reference.
+
+        Same law and gains as :func:`control_law` with :meth:`gains_at`; the LQR gains of the
+        last cache key are kept at hand so that a steady mass estimate costs one comparison.
+        """
+        mass = float(mass)
+        if mass < self._m_lo:
+            mass = self._m_lo
+        elif mass > self._m_hi:
+            mass = self._m_hi
+        if self.gains == "isotropic":
+            c = self._iso_packed
+        else:
+            key = round(mass / self.mass_grid)
+            if key == self._last_key:
+                c = self._last_packed
+            else:
+                c = self._packed.get(key)
+                if c is None:
+                    c = self._packed[key] = self._pack(self.gains_at(mass))
+                self._last_key, self._last_packed = key, c
+        return control_step(state, mass, q_r, qd_r, qdd_r, c)

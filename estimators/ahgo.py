@@ -6,9 +6,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from estimators.base import Estimate, Estimator, EstimatorSetup
+from estimators.base import _F64, Estimate, Estimator, EstimatorSetup, as_measurement
 from estimators.highgain import HIGH_GAIN_OPTIONS, high_gain_config, initial_mass, initial_state
-from estimators.kernels import ahgo_step
+from estimators.kernels import AHGO_N, ahgo_update, work_array
 from estimators.registry import register
 
 
@@ -46,24 +46,38 @@ class AdaptiveHighGainObserver(Estimator):
         self._s0 = self._option_float("S0", 0.0)
         self._mass0 = initial_mass(self)
         self._p = setup.params.as_array()
-        self._z = np.zeros(14)
+        self._w = work_array(AHGO_N, self._cfg, self._p, setup.dt)
 
     def reset(self, y0: np.ndarray) -> Estimate:
         """``X̂(0) = [y_0; 0]``, ``Λ(0) = 0``, ``S(0) = S0``, ``rhô(0) = mass0`` (§5.1)."""
         self.nan_samples = 0
         y, ok = self._measurement(y0)
-        self._z = np.zeros(14)
-        self._z[:6] = initial_state(y, ok)
-        self._z[12] = self._s0
-        self._z[13] = self._mass0
+        z = self._z
+        z[:] = 0.0
+        z[:6] = initial_state(y, ok)
+        z[12] = self._s0
+        z[13] = self._mass0
         return self._estimate()
 
     def update(self, t: float, y: np.ndarray, u_prev: np.ndarray) -> Estimate:
-        """One RK4 step of §5.1 over ``[t - dt, t]``."""
-        y, ok = self._measurement(y)
-        self._z = ahgo_step(self._z, y, np.asarray(u_prev, dtype=np.float64), self._cfg,
-                            self._p, self.setup.dt, ok)
-        return self._estimate()
+        """One RK4 step of §5.1 over ``[t - dt, t]``.
+
+        One compiled call (:func:`estimators.kernels.ahgo_update`) checks ``y_k`` (a NaN
+        sample is prediction only and counted in ``nan_samples``) and steps in place.
+        """
+        if type(y) is not np.ndarray or y.dtype is not _F64 or y.shape != (3,):
+            y = as_measurement(y)
+        if type(u_prev) is not np.ndarray or u_prev.dtype is not _F64:
+            u_prev = np.asarray(u_prev, dtype=np.float64)
+        state, mass, ok = ahgo_update(self._w, y, u_prev)
+        if not ok:
+            self.nan_samples += 1
+        return Estimate(state, float(mass))
+
+    @property
+    def _z(self) -> np.ndarray:
+        """``z = [X̂, Λ1, Λ2, S, rhô]`` (14), a view of the work array."""
+        return self._w[:AHGO_N]
 
     def _estimate(self) -> Estimate:
         return Estimate(state=self._z[:6].copy(), mass=float(self._z[13]))

@@ -11,16 +11,19 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
 from plant import RobotParams
+from plant.kernels import all_finite
 
 
-@dataclass(frozen=True)
-class Estimate:
-    """What an estimator returns at ``t_k``.
+class Estimate(NamedTuple):
+    """What an estimator returns at ``t_k`` (§5).
+
+    A named tuple (immutable, cheap to build: it is made once per sample on the hot path),
+    built by keyword as ``Estimate(state=..., mass=..., covariance=...)`` or by position.
 
     Attributes
     ----------
@@ -35,6 +38,24 @@ class Estimate:
     state: np.ndarray
     mass: float
     covariance: np.ndarray | None = None
+
+
+_F64 = np.dtype(np.float64)
+
+
+def as_measurement(y: np.ndarray) -> np.ndarray:
+    """Return ``y`` as a float64 array of shape (3,), without a copy when it is one already.
+
+    Raises
+    ------
+    ValueError
+        If ``y`` does not have shape (3,) (§5: ``y = [x, psi, delta]``).
+    """
+    if type(y) is not np.ndarray or y.dtype is not _F64:
+        y = np.asarray(y, dtype=np.float64)
+    if y.shape != (3,):
+        raise ValueError(f"measurement must have shape (3,), got {y.shape}")
+    return y
 
 
 @dataclass(frozen=True)
@@ -103,10 +124,8 @@ class Estimator(ABC):
     # helpers shared by subclasses -------------------------------------------------------------
     def _measurement(self, y: np.ndarray) -> tuple[np.ndarray, bool]:
         """Return ``(y, usable)``; a sample with any NaN is counted and flagged unusable."""
-        y = np.asarray(y, dtype=np.float64)
-        if y.shape != (3,):
-            raise ValueError(f"measurement must have shape (3,), got {y.shape}")
-        if np.all(np.isfinite(y)):
+        y = as_measurement(y)
+        if all_finite(y):
             return y, True
         self.nan_samples += 1
         return np.zeros(3), False

@@ -6,9 +6,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from estimators.base import Estimate, Estimator, EstimatorSetup
+from estimators.base import _F64, Estimate, Estimator, EstimatorSetup, as_measurement
 from estimators.highgain import HIGH_GAIN_OPTIONS, high_gain_config, initial_mass, initial_state
-from estimators.kernels import hgo_step
+from estimators.kernels import HGO_N, hgo_update, work_array
 from estimators.registry import register
 
 
@@ -34,18 +34,31 @@ class HighGainObserver(Estimator):
         self._cfg = high_gain_config(self)
         self._mass = initial_mass(self)
         self._p = setup.params.as_array()
-        self._x = np.zeros(6)
+        self._w = work_array(HGO_N, self._cfg, self._p, setup.dt, self._mass)
+
+    @property
+    def _x(self) -> np.ndarray:
+        """``X̂`` (6), a view of the work array."""
+        return self._w[:HGO_N]
 
     def reset(self, y0: np.ndarray) -> Estimate:
         """``X̂(0) = [y_0; 0]``."""
         self.nan_samples = 0
         y, ok = self._measurement(y0)
-        self._x = initial_state(y, ok)
+        self._x[:] = initial_state(y, ok)
         return Estimate(state=self._x.copy(), mass=self._mass)
 
     def update(self, t: float, y: np.ndarray, u_prev: np.ndarray) -> Estimate:
-        """One RK4 step over ``[t - dt, t]`` with ``y_k`` and ``u_{k-1}`` held."""
-        y, ok = self._measurement(y)
-        self._x = hgo_step(self._x, y, np.asarray(u_prev, dtype=np.float64), self._mass,
-                           self._cfg, self._p, self.setup.dt, ok)
-        return Estimate(state=self._x.copy(), mass=self._mass)
+        """One RK4 step over ``[t - dt, t]`` with ``y_k`` and ``u_{k-1}`` held.
+
+        One compiled call (:func:`estimators.kernels.hgo_update`) checks ``y_k`` (a NaN
+        sample is prediction only and counted in ``nan_samples``) and steps in place.
+        """
+        if type(y) is not np.ndarray or y.dtype is not _F64 or y.shape != (3,):
+            y = as_measurement(y)
+        if type(u_prev) is not np.ndarray or u_prev.dtype is not _F64:
+            u_prev = np.asarray(u_prev, dtype=np.float64)
+        state, ok = hgo_update(self._w, y, u_prev)
+        if not ok:
+            self.nan_samples += 1
+        return Estimate(state, self._mass)

@@ -3,6 +3,11 @@
 The AHGO state is packed as ``z = [X̂ (6), Λ1 (3), Λ2 (3), S, rhô]`` (14); the HGO state is
 ``X̂`` (6). ``inject = False`` turns the output injection off (a missing sample: prediction
 only). ``cfg`` packs ``[theta, mu, K1, K2, psi_sat, vel_sat, mass_min, mass_max]``.
+
+The per-sample entry points of the observers are :func:`ahgo_update` and :func:`hgo_update`:
+one compiled call checks the measurement (any NaN or inf: prediction only), takes the RK4 step
+in place and returns what the :class:`estimators.base.Estimate` needs. The observer state and
+its constants share one work array, see :func:`work_array`.
 """
 
 from __future__ import annotations
@@ -10,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from plant._jit import jit
-from plant.kernels import fg, fg_dmass
+from plant.kernels import all_finite, fg, fg_dmass
 
 #: Division guard for S: only the division is guarded, S itself is never floored (§5.1).
 S_GUARD = 1e-300
@@ -81,6 +86,28 @@ def ahgo_step(z, y, u, cfg, p, dt, inject):
 
 
 @jit
+def hgo_rates(x0, x1, x2, x3, x4, x5, y, u, rho, cfg, p, inject):
+    """:func:`hgo_rhs` at the state ``(x0, ..., x5)`` as a tuple of six floats (no array).
+
+    Same operations in the same order as :func:`hgo_rhs`, so the results are bitwise equal.
+    """
+    theta, K1, K2 = cfg[0], cfg[2], cfg[3]
+    psi_sat, vel_sat = cfg[4], cfg[5]
+    psi = _clip(x1, -psi_sat, psi_sat)
+    v0 = _clip(x3, -vel_sat, vel_sat)
+    v1 = _clip(x4, -vel_sat, vel_sat)
+    v2 = _clip(x5, -vel_sat, vel_sat)
+    f1, f2, f3, g11, g21, g32 = fg(psi, v0, v1, v2, rho, p)
+    th2 = theta * theta
+    e0 = y[0] - x0 if inject else 0.0
+    e1 = y[1] - x1 if inject else 0.0
+    e2 = y[2] - x2 if inject else 0.0
+    return (x3 + theta * K1 * e0, x4 + theta * K1 * e1, x5 + theta * K1 * e2,
+            th2 * K2 * e0 + (f1 + g11 * u[0]), th2 * K2 * e1 + (f2 + g21 * u[0]),
+            th2 * K2 * e2 + (f3 + g32 * u[1]))
+
+
+@jit
 def hgo_rhs(x, y, u, rho, cfg, p, inject):
     """Right-hand side of the standard high-gain observer with the mass fixed (§5.2)."""
     theta, K1, K2 = cfg[0], cfg[2], cfg[3]
@@ -104,10 +131,100 @@ def hgo_rhs(x, y, u, rho, cfg, p, inject):
 
 @jit
 def hgo_step(x, y, u, rho, cfg, p, dt, inject):
-    """One RK4 step of the HGO over ``dt`` with ``y`` and ``u`` held."""
-    k1 = hgo_rhs(x, y, u, rho, cfg, p, inject)
-    k2 = hgo_rhs(x + 0.5 * dt * k1, y, u, rho, cfg, p, inject)
-    k3 = hgo_rhs(x + 0.5 * dt * k2, y, u, rho, cfg, p, inject)
-    k4 = hgo_rhs(x + dt * k3, y, u, rho, cfg, p, inject)
-    return x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    """One RK4 step of the HGO over ``dt`` with ``y`` and ``u`` held.
 
+    Written out on scalars with :func:`hgo_rates` (no temporary arrays); bitwise the same as
+    ``k1 = hgo_rhs(x)``, ``k2 = hgo_rhs(x + 0.5 dt k1)``, ``k3 = hgo_rhs(x + 0.5 dt k2)``,
+    ``k4 = hgo_rhs(x + dt k3)``, ``x + (dt/6)(k1 + 2 k2 + 2 k3 + k4)`` on arrays.
+    """
+    h = 0.5 * dt
+    x0, x1, x2, x3, x4, x5 = x[0], x[1], x[2], x[3], x[4], x[5]
+    a0, a1, a2, a3, a4, a5 = hgo_rates(x0, x1, x2, x3, x4, x5, y, u, rho, cfg, p, inject)
+    b0, b1, b2, b3, b4, b5 = hgo_rates(x0 + h * a0, x1 + h * a1, x2 + h * a2, x3 + h * a3,
+                                       x4 + h * a4, x5 + h * a5, y, u, rho, cfg, p, inject)
+    c0, c1, c2, c3, c4, c5 = hgo_rates(x0 + h * b0, x1 + h * b1, x2 + h * b2, x3 + h * b3,
+                                       x4 + h * b4, x5 + h * b5, y, u, rho, cfg, p, inject)
+    d0, d1, d2, d3, d4, d5 = hgo_rates(x0 + dt * c0, x1 + dt * c1, x2 + dt * c2,
+                                       x3 + dt * c3, x4 + dt * c4, x5 + dt * c5,
+                                       y, u, rho, cfg, p, inject)
+    s = dt / 6.0
+    out = np.empty(6)
+    out[0] = x0 + s * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+    out[1] = x1 + s * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+    out[2] = x2 + s * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+    out[3] = x3 + s * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+    out[4] = x4 + s * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
+    out[5] = x5 + s * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
+    return out
+
+
+#: Length of the AHGO state ``z`` and of the HGO state ``X̂``.
+AHGO_N = 14
+HGO_N = 6
+#: Offsets, after the observer state, of the constants in a work array (:func:`work_array`).
+W_CFG = 0
+W_P = 8
+W_DT = 18
+W_RHO = 19
+W_LEN = 20
+
+
+def work_array(n_state: int, cfg: np.ndarray, p: np.ndarray, dt: float,
+               rho: float = 0.0) -> np.ndarray:
+    """The work array of :func:`ahgo_update` / :func:`hgo_update`: state, then constants.
+
+    Layout ``[state (n_state), cfg (8), p (10), dt, rho]``, the state zero; one array so
+    that a compiled call has few arguments to unbox (model.md §5.1, §5.2).
+
+    Parameters
+    ----------
+    n_state : int
+        :data:`AHGO_N` or :data:`HGO_N`.
+    cfg : ndarray, shape (8,)
+        ``[theta, mu, K1, K2, psi_sat, vel_sat, mass_min, mass_max]`` (§5.1).
+    p : ndarray, shape (10,)
+        :meth:`plant.params.RobotParams.as_array`.
+    dt : float
+        Sample time (s).
+    rho : float
+        The fixed mass of the HGO (§5.2); unused by the AHGO.
+
+    Returns
+    -------
+    ndarray, shape (n_state + W_LEN,)
+    """
+    return np.concatenate([np.zeros(n_state), np.asarray(cfg, dtype=np.float64),
+                           np.asarray(p, dtype=np.float64), [float(dt), float(rho)]])
+
+
+@jit
+def ahgo_update(w, y, u):
+    """One AHGO sample in place on the work array ``w`` (§5.1): ``(X̂ copy, rhô, injected)``.
+
+    ``y`` is used only if every entry is finite; otherwise the step is prediction only
+    (``injected`` is False and the caller counts the missing sample). Same arithmetic as
+    :func:`ahgo_step` on ``z = w[:AHGO_N]``.
+    """
+    inject = all_finite(y)
+    c = AHGO_N
+    zn = ahgo_step(w[0:AHGO_N], y, u, w[c + W_CFG:c + W_CFG + 8], w[c + W_P:c + W_P + 10],
+                   w[c + W_DT], inject)
+    for i in range(AHGO_N):
+        w[i] = zn[i]
+    return zn[:6].copy(), zn[13], inject
+
+
+@jit
+def hgo_update(w, y, u):
+    """One HGO sample in place on the work array ``w`` (§5.2): returns ``(X̂, injected)``.
+
+    The mass is fixed at ``w[HGO_N + W_RHO]``; the returned ``X̂`` is a new array. Same
+    arithmetic as :func:`hgo_step` on ``X̂ = w[:HGO_N]``.
+    """
+    inject = all_finite(y)
+    c = HGO_N
+    xn = hgo_step(w[0:HGO_N], y, u, w[c + W_RHO], w[c + W_CFG:c + W_CFG + 8],
+                  w[c + W_P:c + W_P + 10], w[c + W_DT], inject)
+    for i in range(HGO_N):
+        w[i] = xn[i]
+    return xn, inject

@@ -102,13 +102,87 @@ def plant_rhs(X, u, mass, p, dist, t):
 
 
 @jit
+def disturbance_k(dist, t):
+    """``d(t)`` of §7 as three floats: ``d_i = dist[0, i] sin(dist[1, i] t + dist[2, i])``."""
+    return (dist[0, 0] * math.sin(dist[1, 0] * t + dist[2, 0]),
+            dist[0, 1] * math.sin(dist[1, 1] * t + dist[2, 1]),
+            dist[0, 2] * math.sin(dist[1, 2] * t + dist[2, 2]))
+
+
+@jit
+def accelerations(psi, xd, psid, deltad, u0, u1, mass, p, d0, d1, d2):
+    """Return ``q'' = F + G u + d`` (§2, §7) as three floats, without an array.
+
+    ``d0, d1, d2`` is the disturbance (:func:`disturbance_k`). The lower half of
+    :func:`plant_rhs`, same operations in the same order.
+    """
+    f1, f2, f3, g11, g21, g32 = fg(psi, xd, psid, deltad, mass, p)
+    return f1 + g11 * u0 + d0, f2 + g21 * u0 + d1, f3 + g32 * u1 + d2
+
+
+@jit
 def rk4_plant(X, u, mass, p, dist, t, dt):
-    """Advance the plant state one step ``dt`` with classical RK4, ``u`` held (ZOH)."""
-    k1 = plant_rhs(X, u, mass, p, dist, t)
-    k2 = plant_rhs(X + 0.5 * dt * k1, u, mass, p, dist, t + 0.5 * dt)
-    k3 = plant_rhs(X + 0.5 * dt * k2, u, mass, p, dist, t + 0.5 * dt)
-    k4 = plant_rhs(X + dt * k3, u, mass, p, dist, t + dt)
-    return X + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    """Advance the plant state one step ``dt`` with classical RK4, ``u`` held (ZOH).
+
+    Returns a new array of shape (6,); see :func:`rk4_plant_tuple`.
+    """
+    x0, x1, x2, x3, x4, x5 = rk4_plant_tuple(X, u, mass, p, dist, t, dt)
+    out = np.empty(6)
+    out[0] = x0
+    out[1] = x1
+    out[2] = x2
+    out[3] = x3
+    out[4] = x4
+    out[5] = x5
+    return out
+
+
+@jit
+def rk4_plant_tuple(X, u, mass, p, dist, t, dt):
+    """One classical RK4 step of the plant (§2), ``u`` held (ZOH), as a tuple of six floats.
+
+    Written out on scalars (no temporary arrays) with the same operations, in the same order,
+    as ``k1 = rhs(X)``, ``k2 = rhs(X + 0.5 dt k1)``, ``k3 = rhs(X + 0.5 dt k2)``,
+    ``k4 = rhs(X + dt k3)``, ``X + (dt/6)(k1 + 2 k2 + 2 k3 + k4)`` on arrays with
+    :func:`plant_rhs`, so the result is bitwise the same. The stage positions are not needed:
+    the accelerations depend on pitch, velocities and time only, and the position rates of a
+    stage are its velocities.
+    """
+    h = 0.5 * dt
+    u0 = u[0]
+    u1 = u[1]
+    x0, x1, x2, x3, x4, x5 = X[0], X[1], X[2], X[3], X[4], X[5]
+    # the disturbance at t, t + dt/2 (stages 2 and 3) and t + dt
+    da0, da1, da2 = disturbance_k(dist, t)
+    db0, db1, db2 = disturbance_k(dist, t + h)
+    dc0, dc1, dc2 = disturbance_k(dist, t + dt)
+    # stage 1 at X
+    a10, a11, a12 = accelerations(x1, x3, x4, x5, u0, u1, mass, p, da0, da1, da2)
+    # stage 2 at X + h k1; k1 = [x3, x4, x5, a1*]
+    s1 = x1 + h * x4
+    v20 = x3 + h * a10
+    v21 = x4 + h * a11
+    v22 = x5 + h * a12
+    a20, a21, a22 = accelerations(s1, v20, v21, v22, u0, u1, mass, p, db0, db1, db2)
+    # stage 3 at X + h k2; k2 = [v2*, a2*]
+    s1 = x1 + h * v21
+    v30 = x3 + h * a20
+    v31 = x4 + h * a21
+    v32 = x5 + h * a22
+    a30, a31, a32 = accelerations(s1, v30, v31, v32, u0, u1, mass, p, db0, db1, db2)
+    # stage 4 at X + dt k3; k3 = [v3*, a3*]
+    s1 = x1 + dt * v31
+    v40 = x3 + dt * a30
+    v41 = x4 + dt * a31
+    v42 = x5 + dt * a32
+    a40, a41, a42 = accelerations(s1, v40, v41, v42, u0, u1, mass, p, dc0, dc1, dc2)
+    c = dt / 6.0
+    return (x0 + c * (x3 + 2.0 * v20 + 2.0 * v30 + v40),
+            x1 + c * (x4 + 2.0 * v21 + 2.0 * v31 + v41),
+            x2 + c * (x5 + 2.0 * v22 + 2.0 * v32 + v42),
+            x3 + c * (a10 + 2.0 * a20 + 2.0 * a30 + a40),
+            x4 + c * (a11 + 2.0 * a21 + 2.0 * a31 + a41),
+            x5 + c * (a12 + 2.0 * a22 + 2.0 * a32 + a42))
 
 
 @jit
@@ -126,3 +200,146 @@ def energy_k(psi, xd, psid, deltad, mass, p):
     I3 = K_l + m_u * l * l * s * s + 2.0 * K_w + (m_w + J_w / (R * R)) * D * D / 2.0
     return (0.5 * I1 * xd * xd + b * c * xd * psid + 0.5 * I2 * psid * psid
             + 0.5 * I3 * deltad * deltad + b * g * c)
+
+
+@jit
+def all_finite(v):
+    """True when every entry of the 1-D array ``v`` is finite (no NaN, no inf)."""
+    for i in range(v.shape[0]):
+        if not math.isfinite(v[i]):
+            return False
+    return True
+
+
+# -- the simulator's sample, packed (model.md §2, §5, §7) -------------------------------------
+#
+# The plant of :class:`plant.simulator.Simulator` lives in one flat float64 work buffer ``buf``
+# so that one compiled call with two arguments, ``sim_step(buf, u)``, advances a whole sample.
+# ``iw = buf.view(int64)`` reads the integer slots of the same memory; float and integer slots
+# never overlap. Layout (index space of ``buf`` and ``iw`` alike):
+#
+# - ``[0:SIM_I_HEAD]`` integers: the scalars ``SIM_K`` ... ``SIM_DRAWN`` below;
+# - ``[SIM_X:+6]`` the true state, ``[SIM_UA:+2]`` the applied input, ``[SIM_P:+10]`` the
+#   robot parameters, ``[SIM_DIST:+9]`` the (3, 3) disturbance row-major, ``[SIM_STD:+3]`` the
+#   noise std per channel, ``[SIM_DT]``, ``[SIM_RATE]`` the dropout rate (floats);
+# - at the offsets held in the integer head: the masses of the schedule, the input ring
+#   (``n_in`` x 2), the output ring (``n_out`` x 3), the pre-drawn standard normals
+#   (``block`` x 3), the pre-drawn uniforms (``block``) (floats), then the sample indices from
+#   which each mass step acts and the sorted missing-sample indices (integers).
+#
+# The pre-drawn block covers the samples ``iw[SIM_DRAWN] - block <= k < iw[SIM_DRAWN]``.
+SIM_K = 0  # sample index k of the state
+SIM_N_IN = 1  # input ring length, input delay + 1
+SIM_N_OUT = 2  # output ring length, output delay + 1
+SIM_J_MASS = 3  # number of mass steps in force at k
+SIM_N_STEPS = 4  # number of mass steps
+SIM_MISS = 5  # pointer into the sorted missing samples
+SIM_N_MISS = 6  # number of missing samples
+SIM_NOISE_ON = 7  # 1 when any noise std > 0
+SIM_DROP_ON = 8  # 1 when the dropout rate > 0
+SIM_BLOCK = 9  # rows of pre-drawn random numbers
+SIM_OFF_MASS = 10  # offsets of the variable regions
+SIM_OFF_U = 11
+SIM_OFF_Y = 12
+SIM_OFF_NOISE = 13
+SIM_OFF_DROP = 14
+SIM_OFF_STEPS = 15
+SIM_OFF_MISSED = 16
+SIM_DRAWN = 17  # random numbers are drawn for the samples k < iw[SIM_DRAWN]
+SIM_I_HEAD = 18
+
+SIM_X = SIM_I_HEAD
+SIM_UA = SIM_X + 6
+SIM_P = SIM_UA + 2
+SIM_DIST = SIM_P + 10
+SIM_STD = SIM_DIST + 9
+SIM_DT = SIM_STD + 3
+SIM_RATE = SIM_DT + 1
+SIM_HEAD = SIM_RATE + 1
+
+
+@jit
+def sim_advance_mass(iw):
+    """Count the mass steps in force at the sample ``iw[SIM_K]`` (piecewise constant, §7)."""
+    k = iw[SIM_K]
+    j = iw[SIM_J_MASS]
+    off = iw[SIM_OFF_STEPS]
+    while j < iw[SIM_N_STEPS] and iw[off + j] <= k:
+        j += 1
+    iw[SIM_J_MASS] = j
+
+
+@jit
+def sim_measure(f, iw):
+    """Return ``y_k`` for the sample ``k = iw[SIM_K]``: delayed, noisy, or NaN if missing.
+
+    The output ring holds ``X1`` of the last ``n_out`` samples; the noise of sample ``k`` is
+    row ``k % block`` of the pre-drawn normals scaled by the channel std (variance
+    ``power / dt``); the sample is NaN when its pre-drawn uniform is below the dropout rate or
+    ``k`` is a missing sample (§5, §7).
+    """
+    k = iw[SIM_K]
+    n_out = iw[SIM_N_OUT]
+    w = iw[SIM_OFF_Y] + 3 * (k % n_out)
+    r = iw[SIM_OFF_Y] + 3 * ((k + 1) % n_out)
+    for c in range(3):
+        f[w + c] = f[SIM_X + c]
+    y = np.empty(3)
+    for c in range(3):
+        y[c] = f[r + c]
+    row = k % iw[SIM_BLOCK]
+    if iw[SIM_NOISE_ON] != 0:
+        off = iw[SIM_OFF_NOISE] + 3 * row
+        for c in range(3):
+            y[c] = y[c] + f[SIM_STD + c] * f[off + c]
+    dropped = False
+    if iw[SIM_DROP_ON] != 0:
+        dropped = f[iw[SIM_OFF_DROP] + row] < f[SIM_RATE]
+    m = iw[SIM_MISS]
+    n_miss = iw[SIM_N_MISS]
+    off_m = iw[SIM_OFF_MISSED]
+    while m < n_miss and iw[off_m + m] < k:
+        m += 1
+    iw[SIM_MISS] = m
+    if dropped or (m < n_miss and iw[off_m + m] == k):
+        for c in range(3):
+            y[c] = np.nan
+    return y
+
+
+@jit
+def sim_step(buf, u):
+    """Advance the packed plant ``buf`` one sample with ``u_k``; return ``y_{k+1}`` (§2, §5, §7).
+
+    ``u_k`` enters the input ring and the input of ``n_in - 1`` samples ago acts over
+    ``[t_k, t_{k+1})`` (ZOH), at the mass in force at ``t_k``, through
+    :func:`rk4_plant_tuple`. Returns ``None`` and changes nothing when ``u`` is not finite or
+    when the random numbers of sample ``k + 1`` are not drawn yet (the caller draws the next
+    block, then calls again).
+    """
+    f = buf
+    iw = buf.view(np.int64)
+    k = iw[SIM_K]
+    if not (math.isfinite(u[0]) and math.isfinite(u[1])) or k + 1 >= iw[SIM_DRAWN]:
+        return None
+    n_in = iw[SIM_N_IN]
+    w = iw[SIM_OFF_U] + 2 * (k % n_in)
+    r = iw[SIM_OFF_U] + 2 * ((k + 1) % n_in)
+    f[w] = u[0]
+    f[w + 1] = u[1]
+    f[SIM_UA] = f[r]
+    f[SIM_UA + 1] = f[r + 1]
+    mass = f[iw[SIM_OFF_MASS] + iw[SIM_J_MASS]]
+    dt = f[SIM_DT]
+    x0, x1, x2, x3, x4, x5 = rk4_plant_tuple(
+        f[SIM_X:SIM_X + 6], f[SIM_UA:SIM_UA + 2], mass, f[SIM_P:SIM_P + 10],
+        f[SIM_DIST:SIM_DIST + 9].reshape((3, 3)), k * dt, dt)
+    f[SIM_X] = x0
+    f[SIM_X + 1] = x1
+    f[SIM_X + 2] = x2
+    f[SIM_X + 3] = x3
+    f[SIM_X + 4] = x4
+    f[SIM_X + 5] = x5
+    iw[SIM_K] = k + 1
+    sim_advance_mass(iw)
+    return sim_measure(f, iw)

@@ -8,17 +8,22 @@ applies ``u_k`` over ``[t_k, t_{k+1})`` (zero-order hold, possibly delayed) and 
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from plant.kernels import rk4_plant
+from plant import kernels as _k
+from plant.kernels import sim_advance_mass, sim_measure, sim_step
 from plant.params import RobotParams
 
 #: Initial state of every case of §7: ``[x, psi, delta, x', psi', delta']``.
 DEFAULT_X0 = (0.0, 0.05, 0.0, 0.0, 0.0, 0.0)
+#: A sample index never reached (mass steps and missing samples beyond it never act).
+_K_NEVER = 2**62
+#: Rows of random numbers drawn at once from each seeded stream (noise, dropout).
+NOISE_BLOCK = 1024
+_F64 = np.dtype(np.float64)
 
 
 def _triple(value: float | Sequence[float], name: str) -> np.ndarray:
@@ -85,6 +90,24 @@ class MassSchedule:
                 mass = m
         return mass
 
+    def step_samples(self, dt: float) -> list[int]:
+        """First sample index ``k`` from which each step acts, with :meth:`at`'s rule at ``k dt``.
+
+        The schedule is piecewise constant (§7): step ``i`` is in force at ``t_k = k dt`` when
+        ``t_k >= t_i - 1e-12``; the smallest such ``k`` is found with the very same float
+        arithmetic (``k * dt``) as :meth:`at`, so the precomputed indices agree with it exactly.
+        """
+        out = []
+        for ts, _ in self.steps:
+            edge = ts - 1e-12
+            k = max(0, min(math.ceil(edge / dt), _K_NEVER))
+            while k > 0 and (k - 1) * dt >= edge:
+                k -= 1
+            while k < _K_NEVER and k * dt < edge:
+                k += 1
+            out.append(k)
+        return out
+
 
 def _whole_samples(delay: float, dt: float, name: str) -> int:
     if not math.isfinite(delay) or delay < 0:
@@ -118,6 +141,15 @@ class Simulator:
         Sample indices ``k`` whose measurement is NaN (sensor dropout on demand).
     dropout_rate : float
         Probability in ``[0, 1)`` that a sample is missing, drawn from the seeded stream.
+
+    Notes
+    -----
+    A whole sample (input ring, RK4 step at the scheduled mass, output ring, noise, dropout,
+    missing samples) is one compiled call, :func:`plant.kernels.sim_step`, on one packed work
+    buffer (layout in :mod:`plant.kernels`). The noise normals and the dropout uniforms are
+    drawn from their seeded streams in blocks of :data:`NOISE_BLOCK` rows; a block holds
+    exactly the numbers that one draw per sample would give, so a seed gives the same run as
+    drawing sample by sample (``docs/performance.md``).
     """
 
     def __init__(
@@ -160,9 +192,81 @@ class Simulator:
             raise ValueError(f"dropout_rate must be in [0, 1), got {dropout_rate!r}")
         self.dropout_rate = float(dropout_rate)
         self._p = self.params.as_array()
+        self._pack()
         self.reset()
 
+    def _pack(self) -> None:
+        """Lay out the work buffer of :func:`plant.kernels.sim_step` (layout in its module)."""
+        masses = [self.mass_schedule.initial] + [m for _, m in self.mass_schedule.steps]
+        self._masses = np.array(masses, dtype=np.float64)
+        steps = self.mass_schedule.step_samples(self.dt)
+        missed = sorted(min(k, _K_NEVER) for k in self.missing_samples)
+        n_in, n_out, block = self.input_delay_steps + 1, self.output_delay_steps + 1, NOISE_BLOCK
+        off_mass = _k.SIM_HEAD
+        off_u = off_mass + len(masses)
+        off_y = off_u + 2 * n_in
+        off_noise = off_y + 3 * n_out
+        off_drop = off_noise + 3 * block
+        off_steps = off_drop + block
+        off_missed = off_steps + len(steps)
+        buf = np.zeros(off_missed + len(missed))
+        iw = buf.view(np.int64)  # the integer slots of the same memory
+        iw[_k.SIM_N_IN] = n_in
+        iw[_k.SIM_N_OUT] = n_out
+        iw[_k.SIM_N_STEPS] = len(steps)
+        iw[_k.SIM_N_MISS] = len(missed)
+        iw[_k.SIM_NOISE_ON] = int(np.any(self.noise_std > 0))
+        iw[_k.SIM_DROP_ON] = int(self.dropout_rate > 0)
+        iw[_k.SIM_BLOCK] = block
+        iw[_k.SIM_OFF_MASS] = off_mass
+        iw[_k.SIM_OFF_U] = off_u
+        iw[_k.SIM_OFF_Y] = off_y
+        iw[_k.SIM_OFF_NOISE] = off_noise
+        iw[_k.SIM_OFF_DROP] = off_drop
+        iw[_k.SIM_OFF_STEPS] = off_steps
+        iw[_k.SIM_OFF_MISSED] = off_missed
+        iw[off_steps:] = steps + missed
+        buf[_k.SIM_P:_k.SIM_P + 10] = self._p
+        buf[_k.SIM_DIST:_k.SIM_DIST + 9] = self._dist.ravel()
+        buf[_k.SIM_STD:_k.SIM_STD + 3] = self.noise_std
+        buf[_k.SIM_DT] = self.dt
+        buf[_k.SIM_RATE] = self.dropout_rate
+        buf[off_mass:off_u] = self._masses
+        self._buf = buf
+        self._noise_on = bool(iw[_k.SIM_NOISE_ON])
+        self._drop_on = bool(iw[_k.SIM_DROP_ON])
+        self._block = block
+        self._bind_views()
+
+    _VIEWS = ("_iw", "_x", "_u_applied", "_u_ring", "_y_ring", "_noise_block", "_drop_block")
+
+    def _bind_views(self) -> None:
+        """Name the regions of the work buffer (views: they share its memory)."""
+        buf = self._buf
+        iw = self._iw = buf.view(np.int64)
+        off_u, off_y = iw[_k.SIM_OFF_U], iw[_k.SIM_OFF_Y]
+        off_noise, off_drop = iw[_k.SIM_OFF_NOISE], iw[_k.SIM_OFF_DROP]
+        self._x = buf[_k.SIM_X:_k.SIM_X + 6]
+        self._u_applied = buf[_k.SIM_UA:_k.SIM_UA + 2]
+        self._u_ring = buf[off_u:off_y].reshape(-1, 2)
+        self._y_ring = buf[off_y:off_noise].reshape(-1, 3)
+        self._noise_block = buf[off_noise:off_drop].reshape(-1, 3)
+        self._drop_block = buf[off_drop:iw[_k.SIM_OFF_STEPS]]
+
+    def __getstate__(self) -> dict:
+        # views would be copied apart from the buffer: rebuild them on load
+        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
+
     # -- truth (read-only) ---------------------------------------------------------------------
+    @property
+    def k(self) -> int:
+        """Current sample index ``k``."""
+        return int(self._iw[_k.SIM_K])
+
     @property
     def t(self) -> float:
         """Current time ``t_k = k dt`` (s)."""
@@ -176,7 +280,7 @@ class Simulator:
     @property
     def mass(self) -> float:
         """True body mass in force over ``[t_k, t_{k+1})`` (kg)."""
-        return self.mass_schedule.at(self.t)
+        return float(self._masses[self._iw[_k.SIM_J_MASS]])
 
     @property
     def applied_input(self) -> np.ndarray:
@@ -190,35 +294,42 @@ class Simulator:
         noise_ss, dropout_ss = ss.spawn(2)
         self._noise_rng = np.random.default_rng(noise_ss)
         self._dropout_rng = np.random.default_rng(dropout_ss)
-        self.k = 0
-        self._x = self.x0.copy()
-        self._u_applied = np.zeros(2)
-        self._u_buffer: deque[np.ndarray] = deque(
-            [np.zeros(2)] * self.input_delay_steps, maxlen=self.input_delay_steps + 1
-        )
-        self._y_buffer: deque[np.ndarray] = deque(
-            [self._x[:3].copy()] * self.output_delay_steps, maxlen=self.output_delay_steps + 1
-        )
-        return self._measure()
+        self._x[:] = self.x0
+        self._u_applied[:] = 0.0
+        self._u_ring[:] = 0.0
+        self._y_ring[:] = self.x0[:3]
+        iw = self._iw
+        iw[_k.SIM_K] = 0
+        iw[_k.SIM_J_MASS] = 0
+        iw[_k.SIM_MISS] = 0
+        # nothing to draw: never stop for a block
+        iw[_k.SIM_DRAWN] = 0 if self._noise_on or self._drop_on else _K_NEVER
+        sim_advance_mass(iw)
+        self._draw()
+        return sim_measure(self._buf, iw)
+
+    def _draw(self) -> None:
+        """Draw the next block of noise normals and dropout uniforms from the seeded streams."""
+        if self._noise_on:
+            self._noise_rng.standard_normal(out=self._noise_block)
+        if self._drop_on:
+            self._dropout_rng.random(out=self._drop_block)
+        if self._noise_on or self._drop_on:
+            self._iw[_k.SIM_DRAWN] += self._block
 
     def step(self, u: Sequence[float]) -> np.ndarray:
         """Apply ``u_k`` over one sample (after the actuator delay) and return ``y_{k+1}``."""
+        if type(u) is np.ndarray and u.dtype is _F64 and u.shape == (2,):
+            y = sim_step(self._buf, u)
+            if y is not None:
+                return y
+        return self._step_checked(u)
+
+    def _step_checked(self, u: Sequence[float]) -> np.ndarray:
+        """:meth:`step` for any input: convert, validate, draw the next block if due."""
         u = np.asarray(u, dtype=np.float64)
         if u.shape != (2,) or not np.all(np.isfinite(u)):
             raise ValueError(f"u must be 2 finite numbers [tau_psi, tau_delta], got {u!r}")
-        self._u_buffer.append(u.copy())
-        self._u_applied = self._u_buffer.popleft()
-        mass = self.mass_schedule.at(self.t)
-        self._x = rk4_plant(self._x, self._u_applied, mass, self._p, self._dist, self.t, self.dt)
-        self.k += 1
-        return self._measure()
-
-    def _measure(self) -> np.ndarray:
-        self._y_buffer.append(self._x[:3].copy())
-        y = self._y_buffer.popleft()
-        if np.any(self.noise_std > 0):
-            y = y + self.noise_std * self._noise_rng.standard_normal(3)
-        dropped = self.dropout_rate > 0 and self._dropout_rng.random() < self.dropout_rate
-        if dropped or self.k in self.missing_samples:
-            y = np.full(3, np.nan)
-        return y
+        if self.k + 1 >= self._iw[_k.SIM_DRAWN]:
+            self._draw()
+        return sim_step(self._buf, u)

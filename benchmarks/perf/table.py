@@ -1,0 +1,140 @@
+"""Markdown timing table of a pytest-benchmark JSON, with the speed targets of issue 7.
+
+Usage::
+
+    python -m benchmarks.perf.table .benchmarks/speed.json [--strict]
+
+prints one row per benchmark (group, name, median, min, IQR in µs, rounds), the speed-up of
+the compiled path over its pure-Python reference, and whether each target of
+:data:`TARGETS_US` is met. ``--strict`` exits with status 1 when a target is missed.
+The benchmarks are those of :mod:`benchmarks.perf.test_speed` (``docs/performance.md``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+#: Median per-call targets (µs) of the compiled path: (group, target) -> limit.
+TARGETS_US: dict[tuple[str, str], float] = {
+    ("estimator update", "ahgo"): 5.0,
+    ("estimator update", "hgo"): 3.0,
+    ("controller", "TrackingController.__call__"): 5.0,
+    ("plant", "Simulator.step"): 2.0,
+}
+GROUP_ORDER = ("estimator update", "plant", "controller", "kernels")
+
+
+def _key(bench: dict[str, Any]) -> tuple[str, str, str]:
+    info = bench.get("extra_info") or {}
+    group = bench.get("group") or ""
+    return group, str(info.get("target", bench["name"])), str(info.get("impl", ""))
+
+
+def _order(row: dict[str, Any]) -> tuple:
+    group = row["group"]
+    rank = GROUP_ORDER.index(group) if group in GROUP_ORDER else len(GROUP_ORDER)
+    return rank, group, row["target"], row["impl"] != "compiled", row["impl"]
+
+
+def rows(data: dict[str, Any]) -> list[dict[str, Any]]:
+    """One dict per benchmark: group, target, impl, median/min/iqr (µs), rounds, verdicts.
+
+    Parameters
+    ----------
+    data : dict
+        The loaded ``--benchmark-json`` file.
+
+    Returns
+    -------
+    list of dict
+        Sorted by group, target, then compiled before pure.
+    """
+    stats = {}
+    for bench in data.get("benchmarks", []):
+        group, target, impl = _key(bench)
+        st = bench["stats"]
+        stats[(group, target, impl)] = {
+            "group": group, "target": target, "impl": impl,
+            "median": st["median"] * 1e6, "min": st["min"] * 1e6, "iqr": st["iqr"] * 1e6,
+            "rounds": int(st["rounds"]), "iterations": int(st.get("iterations", 1)),
+        }
+    out = []
+    for (group, target, impl), row in stats.items():
+        pure = stats.get((group, target, "pure"))
+        row["speedup"] = (pure["median"] / row["median"]
+                          if impl == "compiled" and pure and row["median"] > 0 else None)
+        limit = TARGETS_US.get((group, target)) if impl == "compiled" else None
+        row["limit"] = limit
+        row["met"] = None if limit is None else row["median"] <= limit
+        out.append(row)
+    return sorted(out, key=_order)
+
+
+def _fmt(value: float) -> str:
+    return f"{value:,.2f}" if value < 100 else f"{value:,.0f}"
+
+
+def markdown(data: dict[str, Any]) -> str:
+    """The timing table in markdown, a machine line and the target verdicts."""
+    table = rows(data)
+    cpu = (data.get("machine_info") or {}).get("cpu") or {}
+    py = (data.get("machine_info") or {}).get("python_version", "?")
+    lines = [
+        f"Machine: {cpu.get('brand_raw', '?')}, {cpu.get('count', '?')} logical CPUs; "
+        f"Python {py}; run {data.get('datetime', '?')}.",
+        "",
+        "| group | name | path | median µs | min µs | IQR µs | rounds | compiled vs pure "
+        "| target |",
+        "|---|---|---|---:|---:|---:|---:|---:|---|",
+    ]
+    for r in table:
+        speed = f"{r['speedup']:.0f}x" if r["speedup"] else ""
+        if r["limit"] is None:
+            verdict = ""
+        else:
+            verdict = f"{'met' if r['met'] else '**MISSED**'} (<= {r['limit']:g} µs)"
+        lines.append(
+            f"| {r['group']} | {r['target']} | {r['impl']} | {_fmt(r['median'])} "
+            f"| {_fmt(r['min'])} | {_fmt(r['iqr'])} | {r['rounds']} | {speed} | {verdict} |"
+        )
+    found = {(r["group"], r["target"]) for r in table if r["limit"] is not None}
+    for group, target in TARGETS_US:
+        if (group, target) not in found:
+            lines.append(f"| {group} | {target} | compiled | | | | | | not measured |")
+    met = [r for r in table if r["met"]]
+    missed = [r for r in table if r["met"] is False]
+    lines += ["", f"Targets: {len(met)} met, {len(missed)} missed"
+              + (": " + ", ".join(f"{r['target']} ({_fmt(r['median'])} µs > {r['limit']:g})"
+                                 for r in missed) if missed else ".")]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print the table of the JSON file given on the command line; see the module docstring."""
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.perf.table",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("json", type=Path, help="a pytest-benchmark --benchmark-json file")
+    parser.add_argument("--strict", action="store_true",
+                        help="exit with status 1 when a target is missed or not measured")
+    args = parser.parse_args(argv)
+    try:
+        data = json.loads(args.json.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        print(f"cannot read {args.json}: {exc}", file=sys.stderr)
+        return 2
+    print(markdown(data))
+    if args.strict:
+        table = rows(data)
+        measured = {(r["group"], r["target"]) for r in table if r["met"] is not None}
+        if any(r["met"] is False for r in table) or set(TARGETS_US) - measured:
+            return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
