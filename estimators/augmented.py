@@ -30,8 +30,15 @@ All kernels are numba-compatible and compiled by :func:`plant._jit.jit` (plain P
 ten §1 parameters of :meth:`plant.params.RobotParams.as_array` followed by the admissible
 mass range ``[mass_min, mass_max]`` (12 values).
 
+The kernels also cover the filterpy hooks and the per-step bookkeeping of both filters:
+:func:`ukf_fx_sigmas` (the RK4 step of every sigma point in one call), :func:`measure` and
+:func:`measure_jacobian` (filterpy's ``Hx`` / ``HJacobian`` / ``hx``), :func:`state_is_finite`
+and :func:`finish_step`, the covariance guard run after every step (mass clipping, symmetrised
+``P``, Cholesky check).
+
 The Python part of the module holds what the two filters share: the options, the noise
-matrices and the covariance guard (§5.3; values and reasoning in ``docs/tuning.md``).
+matrices, the guard's error messages (:func:`covariance_error`) and the reset/estimate logic
+(§5.3; values and reasoning in ``docs/tuning.md``, timings in ``docs/performance.md``).
 """
 
 from __future__ import annotations
@@ -287,6 +294,35 @@ def ukf_fx(z, dt, u, pa):
 
 
 @jit
+def ukf_fx_sigmas(sigmas, dt, u, pa):
+    """:func:`ukf_fx` applied to every sigma point in one call (§5.3).
+
+    The work of filterpy's ``UnscentedKalmanFilter.compute_process_sigmas`` loop
+    (``sigmas_f[i] = fx(sigmas[i], dt, **fx_args)``), with the same RK4 step per row.
+
+    Parameters
+    ----------
+    sigmas : ndarray, shape (n_sigma, 7)
+        Sigma points of ``z = [X; M]`` at ``t_{k-1}``, one per row.
+    dt : float
+        Step (s).
+    u : ndarray, shape (2,)
+        ``u_{k-1}``, held over the step.
+    pa : ndarray, shape (12,)
+        :func:`augmented_params`.
+
+    Returns
+    -------
+    ndarray, shape (n_sigma, 7)
+        ``augmented_rk4(sigmas[i], u, pa, dt)`` in row ``i``.
+    """
+    out = np.empty((sigmas.shape[0], sigmas.shape[1]))
+    for i in range(sigmas.shape[0]):
+        out[i] = augmented_rk4(sigmas[i], u, pa, dt)
+    return out
+
+
+@jit
 def measure(z):
     """Measurement model ``h(z) = z[0:3] = [x, psi, delta]`` (§2, §5.3)."""
     return z[:3].copy()
@@ -300,6 +336,64 @@ def measure_jacobian(z):
     H[1, 1] = 1.0
     H[2, 2] = 1.0
     return H
+
+
+@jit
+def state_is_finite(x, P):
+    """True when every entry of the state ``x`` (1-D) and of the covariance ``P`` is finite."""
+    return np.all(np.isfinite(x)) and np.all(np.isfinite(P))
+
+
+@jit
+def finish_step(x, P, lo, hi):
+    """End of a filter step (§5.3): clip the mass mean, check and symmetrise ``P``.
+
+    The mass mean ``x[6]`` is clipped into ``[lo, hi]`` when it is finite; then ``x`` and
+    ``P`` must be finite and ``P_s = (P + Pᵀ) / 2`` must be positive definite, which is
+    checked by a Cholesky factorisation (``numpy.linalg.cholesky``; its
+    ``numpy.linalg.LinAlgError`` is not caught here).
+
+    Parameters
+    ----------
+    x : ndarray, shape (7,)
+        State estimate after the update (or the prediction alone).
+    P : ndarray, shape (7, 7)
+        Its covariance.
+    lo, hi : float
+        Admissible mass range of §1.
+
+    Returns
+    -------
+    code : int
+        0 when all is well, 1 if the clipped ``x`` has a non-finite entry, 2 if ``P`` has one
+        (the Cholesky check is then skipped).
+    x_clipped : ndarray, shape (7,)
+        A copy of ``x`` with the mass clipped.
+    P_sym : ndarray, shape (7, 7)
+        ``(P + Pᵀ) / 2``.
+    P_copy : ndarray, shape (7, 7)
+        A copy of ``P_sym`` (for the :class:`~estimators.base.Estimate`).
+    state : ndarray, shape (6,)
+        A copy of ``x_clipped[:6]``.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If ``code`` would be 0 but ``P_sym`` is not positive definite.
+    """
+    xo = x.copy()
+    m = xo[6]
+    if math.isfinite(m):
+        xo[6] = min(max(m, lo), hi)
+    Ps = 0.5 * (P + P.T)
+    code = 0
+    if not np.all(np.isfinite(xo)):
+        code = 1
+    elif not np.all(np.isfinite(P)):
+        code = 2
+    else:
+        np.linalg.cholesky(Ps)
+    return code, xo, Ps, Ps.copy(), xo[:6].copy()
 
 
 # --------------------------------------------------------------------------------------------
@@ -348,41 +442,40 @@ def process_noise(dt: float, q_pos: float, q_vel: float, q_mass: float) -> np.nd
     return Q
 
 
-def check_covariance(P: np.ndarray, x: np.ndarray, who: str, t: float) -> np.ndarray:
-    """Symmetrise ``P`` and check that it and ``x`` are usable; return the symmetric ``P``.
+def covariance_error(code: int, x: np.ndarray, P: np.ndarray, who: str,
+                     t: float) -> CovarianceError:
+    """The :class:`CovarianceError` of a failed :func:`finish_step` (§5.3).
 
     Parameters
     ----------
-    P : ndarray, shape (7, 7)
-        Covariance after an update (or a prediction when the sample was missing).
+    code : int
+        :func:`finish_step`'s code: 1 non-finite state, 2 non-finite covariance, any other value
+        a failed Cholesky factorisation of the symmetrised ``P``.
     x : ndarray, shape (7,)
-        The state estimate.
+        The (clipped) state estimate.
+    P : ndarray, shape (7, 7)
+        The covariance, symmetrised or not.
     who : str
         Filter name for the message.
     t : float
         Time of the step (s), for the message.
 
-    Raises
-    ------
+    Returns
+    -------
     CovarianceError
-        If ``x`` or ``P`` has a non-finite entry, or ``P`` is not positive definite
-        (``numpy.linalg.cholesky`` fails).
+        To be raised by the caller.
     """
-    if not np.all(np.isfinite(x)):
-        raise CovarianceError(f"{who}: non-finite state estimate at t = {t:.4f} s: {x}")
-    if not np.all(np.isfinite(P)):
-        raise CovarianceError(f"{who}: non-finite covariance at t = {t:.4f} s")
-    P = 0.5 * (P + P.T)
-    try:
-        np.linalg.cholesky(P)
-    except np.linalg.LinAlgError:
-        eig = np.linalg.eigvalsh(P)
-        raise CovarianceError(
-            f"{who}: covariance is not positive definite at t = {t:.4f} s "
-            f"(Cholesky failed; smallest eigenvalue {eig[0]:.3e}): the filter diverged or "
-            f"is mistuned"
-        ) from None
-    return P
+    if code == 1:
+        return CovarianceError(f"{who}: non-finite state estimate at t = {t:.4f} s: {x}")
+    if code == 2:
+        return CovarianceError(f"{who}: non-finite covariance at t = {t:.4f} s")
+    P = np.asarray(P, dtype=np.float64)
+    eig = np.linalg.eigvalsh(0.5 * (P + P.T))
+    return CovarianceError(
+        f"{who}: covariance is not positive definite at t = {t:.4f} s "
+        f"(Cholesky failed; smallest eigenvalue {eig[0]:.3e}): the filter diverged or "
+        f"is mistuned"
+    )
 
 
 class AugmentedKalmanFilter(Estimator):
@@ -420,6 +513,7 @@ class AugmentedKalmanFilter(Estimator):
         self.Q = process_noise(setup.dt, q_pos, q_vel, q_mass)
         self._mass0 = initial_mass(self)
         self._pa = augmented_params(setup.params)
+        self._dt = float(setup.dt)
         self._lo, self._hi = self.mass_bounds
         self._kf = self._make_filter()
 
@@ -450,14 +544,17 @@ class AugmentedKalmanFilter(Estimator):
         return self._estimate()
 
     def _finish(self, t: float) -> Estimate:
-        """Clip the mass mean, check ``x`` and ``P``, and return the estimate."""
+        """Clip the mass mean, check ``x`` and ``P`` (:func:`finish_step`), return the estimate."""
         kf = self._kf
-        x = np.asarray(kf.x, dtype=np.float64).reshape(DIM_Z).copy()
-        if math.isfinite(x[MASS]):
-            x[MASS] = min(max(x[MASS], self._lo), self._hi)
-        kf.P = check_covariance(np.asarray(kf.P, dtype=np.float64), x, self.name, t)
+        try:
+            code, x, P, cov, state = finish_step(kf.x, kf.P, self._lo, self._hi)
+        except np.linalg.LinAlgError:
+            raise covariance_error(3, kf.x, kf.P, self.name, t) from None
+        if code:
+            raise covariance_error(code, x, P, self.name, t)
         kf.x = x
-        return self._estimate()
+        kf.P = P
+        return Estimate(state, float(x[MASS]), cov)
 
     def _estimate(self) -> Estimate:
         x = self._kf.x

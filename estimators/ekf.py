@@ -15,6 +15,7 @@ from estimators.augmented import (
     ekf_predict,
     measure,
     measure_jacobian,
+    state_is_finite,
 )
 from estimators.base import Estimate
 from estimators.registry import register
@@ -34,11 +35,17 @@ class EKF(AugmentedKalmanFilter):
         P^-_k = \Phi_k P_{k-1} \Phi_k^T + Q,
 
     with ``Φ_k`` the exact Jacobian of the RK4 step (analytic, chain rule through the stages;
-    see :mod:`estimators.augmented`). The measurement update is filterpy's
-    ``update(y, HJacobian, Hx)`` with ``h(z) = z[0:3]`` (Joseph form). A missing (NaN) sample
-    skips the update: the estimate is the prediction. After each step the mass mean is
-    clipped into ``[mass_min, mass_max]`` and ``P`` is symmetrised and checked (finite and
+    see :mod:`estimators.augmented`). The measurement update is filterpy's own
+    ``update(y, HJacobian, Hx)`` (Joseph form) with the compiled callbacks
+    ``h(z) = z[0:3]`` (:func:`~estimators.augmented.measure`) and ``H = [I3, 0]``
+    (:func:`~estimators.augmented.measure_jacobian`). A missing (NaN) sample skips the update:
+    the estimate is the prediction. After each step the compiled
+    :func:`~estimators.augmented.finish_step` clips the mass mean into
+    ``[mass_min, mass_max]``, symmetrises ``P`` and checks it (finite and
     Cholesky-factorisable), otherwise :class:`estimators.augmented.CovarianceError` is raised.
+
+    Cost (``docs/performance.md``): filterpy's ``update`` is most of the compiled step; the
+    rest is two compiled calls and the :class:`~estimators.base.Estimate`.
 
     Options (tuning in ``docs/tuning.md``): ``q_pos`` (1e-8), ``q_vel`` (3e-3), ``q_mass``
     (1e-4), ``r_floor`` (1e-8), ``p0_pos`` (None: the measurement std), ``p0_vel`` (0.5),
@@ -61,11 +68,14 @@ class EKF(AugmentedKalmanFilter):
         y, ok = self._measurement(y)
         kf = self._kf
         u = np.asarray(u_prev, dtype=np.float64)
-        x, P, Phi = ekf_predict(kf.x, kf.P, u, self._pa, self.setup.dt, kf.Q)
-        kf.x, kf.P, kf.F = x, P, Phi
-        kf.x_prior, kf.P_prior = x.copy(), P.copy()
+        x, P, Phi = ekf_predict(kf.x, kf.P, u, self._pa, self._dt, kf.Q)
+        # no copies for the priors: filterpy's update and _finish bind new arrays to kf.x and
+        # kf.P and never write into these ones
+        kf.x = kf.x_prior = x
+        kf.P = kf.P_prior = P
+        kf.F = Phi
         if ok:
-            if not (np.all(np.isfinite(P)) and np.all(np.isfinite(x))):
+            if not state_is_finite(x, P):
                 raise CovarianceError(
                     f"{self.name}: non-finite predicted state or covariance at t = {t:.4f} s"
                 )

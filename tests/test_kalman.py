@@ -4,23 +4,47 @@ import dataclasses
 
 import numpy as np
 import pytest
+from filterpy.kalman import (
+    ExtendedKalmanFilter,
+    MerweScaledSigmaPoints,
+    UnscentedKalmanFilter,
+    unscented_transform,
+)
 
 import estimators
+import estimators.augmented as augmented_module
+import estimators.ekf as ekf_module
+import estimators.ukf as ukf_module
 from benchmarks.cases import get_case
 from benchmarks.runner import EstimatorSpec, simulate
 from estimators.augmented import (
+    DIM_Z,
+    MASS,
     CovarianceError,
     augmented_params,
     augmented_rhs,
     augmented_rhs_jacobian,
     augmented_rk4,
     augmented_rk4_jacobian,
+    finish_step,
     measure,
     measure_jacobian,
     process_noise,
+    ukf_fx,
+    ukf_fx_sigmas,
 )
-from estimators.base import EstimatorSetup
+from estimators.base import Estimate, EstimatorSetup
+from estimators.ekf import EKF
+from estimators.ukf import (
+    UKF,
+    CompiledSigmaPoints,
+    CompiledUnscentedKalmanFilter,
+    compiled_unscented_transform,
+    cross_variance_kernel,
+    inverse_kernel,
+)
 from plant import RobotParams, Simulator
+from plant._jit import PURE_PYTHON
 from plant.kernels import rk4_plant
 
 FILTERS = ("ekf", "ukf")
@@ -280,3 +304,215 @@ def test_runner_turns_a_covariance_failure_into_an_error_status(monkeypatch):
     (r,) = simulate(case, [EstimatorSpec("ekf", "ekf")], mode="shadow")
     assert r.status == "error"
     assert "CovarianceError" in r.message and "positive definite" in r.message
+
+
+# --- compiled filterpy hooks (issue 7): same numbers as filterpy's defaults ------------------
+#: Relative agreement required between the hooks and filterpy's defaults. Compiled, the two
+#: are bitwise equal (checked as well). As plain Python (``TWSBR_PURE_PYTHON=1``) the sigma
+#: points use ``numpy.linalg.cholesky`` (numba has no scipy), which differs from scipy's by
+#: round-off on most steps; the UKF's central weight (Wm0 = -99) amplifies it to ~1e-12 over 2 s.
+REL = 1e-10 if PURE_PYTHON else 1e-12
+
+
+def _close(a, b, rel=REL, floor=0.0):
+    """max |a - b| <= rel * max(max |a|, floor): relative to the scale of ``a``, not entrywise.
+
+    ``floor`` is the smallest scale (a channel that is zero up to round-off has none).
+    """
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape
+    scale = max(np.max(np.abs(a)), floor)
+    assert np.max(np.abs(a - b)) <= rel * scale, (np.max(np.abs(a - b)), scale)
+
+
+def _ukf_state(steps: int = 40):
+    """A UKF mean and covariance after a few steps, and a covariance symmetric to round-off."""
+    ys, us = _stream(steps + 1, power=1e-8)
+    est = estimators.make("ukf", EstimatorSetup(noise_power=np.full(3, 1e-8)))
+    _run(est, ys, us)
+    x, P = est.kf.x.copy(), est.kf.P.copy()
+    skew = 1e-3 * np.triu(np.full((DIM_Z, DIM_Z), 1e-20), 1)  # like an unsymmetrised UT
+    return x, P, P + skew, est
+
+
+def test_sigma_points_are_filterpys():
+    x, P, P_skew, _ = _ukf_state()
+    ref = MerweScaledSigmaPoints(DIM_Z, alpha=0.1, beta=2.0, kappa=0.0)
+    new = CompiledSigmaPoints(DIM_Z, alpha=0.1, beta=2.0, kappa=0.0)
+    assert isinstance(new, MerweScaledSigmaPoints)
+    np.testing.assert_array_equal(new.Wm, ref.Wm)
+    np.testing.assert_array_equal(new.Wc, ref.Wc)
+    assert new.num_sigmas() == ref.num_sigmas() == 2 * DIM_Z + 1
+    for cov in (P, P_skew):  # scipy reads the upper triangle: so must the kernel
+        _close(ref.sigma_points(x, cov), new.sigma_points(x, cov), rel=1e-14)
+    if not PURE_PYTHON:
+        np.testing.assert_array_equal(ref.sigma_points(x, P_skew), new.sigma_points(x, P_skew))
+
+
+def test_sigma_points_errors_as_scipys():
+    new = CompiledSigmaPoints(DIM_Z, alpha=0.1, beta=2.0, kappa=0.0)
+    x = np.zeros(DIM_Z)
+    with pytest.raises(np.linalg.LinAlgError):
+        new.sigma_points(x, -np.eye(DIM_Z))
+    bad = np.eye(DIM_Z)
+    bad[2, 2] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        new.sigma_points(x, bad)
+    with pytest.raises(ValueError):
+        new.sigma_points(np.zeros(3), np.eye(DIM_Z))
+
+
+def test_unscented_transform_and_cross_variance_are_filterpys(pa):
+    x, P, _, est = _ukf_state()
+    points = MerweScaledSigmaPoints(DIM_Z, alpha=0.1, beta=2.0, kappa=0.0)
+    sigmas = points.sigma_points(x, P)
+    u = np.array([0.3, -0.2])
+    f_ref = np.array([ukf_fx(s, DT, u, pa) for s in sigmas])
+    f_new = ukf_fx_sigmas(sigmas, DT, u, pa)
+    np.testing.assert_array_equal(f_new, f_ref)
+    for noise in (est.Q, None):
+        x_ref, P_ref = unscented_transform(f_ref, points.Wm, points.Wc, noise)
+        x_new, P_new = compiled_unscented_transform(f_ref, points.Wm, points.Wc, noise)
+        _close(x_ref, x_new)
+        _close(P_ref, P_new)
+    # a custom mean falls back to filterpy's own transform
+    x_fb, _ = compiled_unscented_transform(f_ref, points.Wm, points.Wc, est.Q,
+                                           lambda s, w: np.dot(w, s) + 1.0)
+    _close(x_ref + 1.0, x_fb)
+    h = np.array([measure(s) for s in f_ref])
+    z, S = unscented_transform(h, points.Wm, points.Wc, est.R)
+    ref = UnscentedKalmanFilter(dim_x=DIM_Z, dim_z=3, dt=DT, hx=measure, fx=ukf_fx,
+                                points=points)
+    _close(ref.cross_variance(x_ref, z, f_ref, h),
+           cross_variance_kernel(x_ref, z, f_ref, h, points.Wc))
+    _close(np.linalg.inv(S), inverse_kernel(S))
+    if not PURE_PYTHON:
+        np.testing.assert_array_equal(np.linalg.inv(S), inverse_kernel(S))
+
+
+def test_ukf_is_filterpys_class_with_hooks():
+    est = estimators.make("ukf", EstimatorSetup())
+    kf = est.kf
+    assert isinstance(kf, UnscentedKalmanFilter) and isinstance(kf, CompiledUnscentedKalmanFilter)
+    assert isinstance(kf.points_fn, MerweScaledSigmaPoints)
+    assert kf.inv is ukf_module.inverse_kernel and kf.fx_sigmas is ukf_module.ukf_fx_sigmas
+    assert isinstance(estimators.make("ekf", EstimatorSetup()).kf, ExtendedKalmanFilter)
+
+
+def test_finish_step_clips_and_checks():
+    x = np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 40.0])
+    P = np.eye(DIM_Z)
+    P[0, 1] = 0.2
+    code, xo, Ps, cov, state = finish_step(x, P, 4.5, 30.0)
+    assert code == 0 and xo[MASS] == 30.0 and x[MASS] == 40.0  # input left alone
+    np.testing.assert_array_equal(Ps, 0.5 * (P + P.T))
+    np.testing.assert_array_equal(cov, Ps)
+    assert cov is not Ps
+    np.testing.assert_array_equal(state, xo[:6])
+    x[0] = np.inf
+    assert finish_step(x, P, 4.5, 30.0)[0] == 1
+    x[0], P[3, 3] = 0.0, np.nan
+    assert finish_step(x, P, 4.5, 30.0)[0] == 2
+    with pytest.raises(np.linalg.LinAlgError):
+        finish_step(x, -np.eye(DIM_Z), 4.5, 30.0)
+
+
+# Reference implementations: the EKF and UKF before the compiled hooks, i.e. filterpy's own
+# classes with their default sigma points, unscented transform, cross-covariance and inverse,
+# and the covariance guard in numpy. Kept here only to check that the hooks change nothing.
+def _reference_finish(est, t):
+    kf = est.kf
+    x = np.asarray(kf.x, dtype=np.float64).reshape(DIM_Z).copy()
+    if np.isfinite(x[MASS]):
+        x[MASS] = min(max(x[MASS], est._lo), est._hi)
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(kf.P))):
+        raise CovarianceError("non-finite")
+    P = 0.5 * (kf.P + kf.P.T)
+    np.linalg.cholesky(P)
+    kf.P, kf.x = P, x
+    return Estimate(state=x[:6].copy(), mass=float(x[MASS]), covariance=P.copy())
+
+
+class _ReferenceEKF(EKF):
+    def update(self, t, y, u_prev):
+        y, ok = self._measurement(y)
+        kf = self.kf
+        x, P, Phi = augmented_module.ekf_predict(kf.x, kf.P, np.asarray(u_prev, float),
+                                                 self._pa, self.setup.dt, kf.Q)
+        kf.x, kf.P, kf.F = x, P, Phi
+        kf.x_prior, kf.P_prior = x.copy(), P.copy()
+        if ok:
+            kf.update(y, HJacobian=measure_jacobian, Hx=measure)
+        return _reference_finish(self, t)
+
+
+class _ReferenceUKF(UKF):
+    def _make_filter(self):
+        alpha, beta, kappa = self._sigma_params()
+        points = MerweScaledSigmaPoints(DIM_Z, alpha=alpha, beta=beta, kappa=kappa)
+        kf = UnscentedKalmanFilter(dim_x=DIM_Z, dim_z=3, dt=self.setup.dt, hx=measure,
+                                   fx=ukf_fx, points=points)
+        kf.Q, kf.R = self.Q.copy(), self.R.copy()
+        return kf
+
+    def update(self, t, y, u_prev):
+        y, ok = self._measurement(y)
+        self.kf.predict(u=np.asarray(u_prev, float), pa=self._pa)
+        if ok:
+            self.kf.update(y)
+        return _reference_finish(self, t)
+
+
+@pytest.mark.parametrize("case_name, dropout", [("nominal", 0.0), ("disturbance_noise", 0.05)])
+def test_shadow_run_matches_filterpy_defaults(case_name, dropout):
+    """2 s shadow run: the filters with compiled hooks against filterpy's defaults."""
+    case = dataclasses.replace(get_case(case_name), horizon=2.0, dropout_rate=dropout)
+    runs = {r.estimator: r for r in simulate(case, [EstimatorSpec(n, n) for n in FILTERS],
+                                             mode="shadow", seed=1)}
+    ys, us = runs["ekf"].series["y"], runs["ekf"].series["u"]
+    setup = EstimatorSetup(case.params, case.dt, case.initial_mass_estimate,
+                           np.asarray(case.noise_power))
+    for name, ref_cls in (("ekf", _ReferenceEKF), ("ukf", _ReferenceUKF)):
+        r = runs[name]
+        assert r.status == "ok", r.message
+        assert (r.nan_samples > 0) == (dropout > 0)
+        est = ref_cls(setup)
+        ref = [est.reset(ys[0])]
+        ref += [est.update((k + 1) * case.dt, ys[k + 1], us[k]) for k in range(len(ys) - 1)]
+        assert est.nan_samples == r.nan_samples
+        x_ref = np.array([e.state for e in ref])
+        for j in range(6):  # scale floor 1e-3: 1 mm, 1 mrad, 1 mm/s, 1 mrad/s
+            _close(x_ref[:, j], r.series["x_hat"][:, j], floor=1e-3)
+        _close(np.array([e.mass for e in ref]), r.series["mass_hat"])
+        cov = np.array([np.diag(e.covariance) for e in ref])
+        for j in range(DIM_Z):
+            _close(cov[:, j], r.series["cov_diag"][:, j])
+        if not PURE_PYTHON:
+            np.testing.assert_array_equal(x_ref, r.series["x_hat"])
+            np.testing.assert_array_equal(cov, r.series["cov_diag"])
+
+
+@pytest.mark.skipif(PURE_PYTHON, reason="no compiled kernels to swap")
+@pytest.mark.parametrize("name", FILTERS)
+def test_benchmark_reference_swaps_every_kalman_hook(name, monkeypatch):
+    """The benchmark's pure reference (``use_pure_python``) reaches every new kernel."""
+    from numba.core.dispatcher import Dispatcher
+
+    from benchmarks.perf.test_speed import use_pure_python
+
+    ys, us = _stream(30)
+    compiled = _run(estimators.make(name, EstimatorSetup()), ys, us)
+    assert use_pure_python(monkeypatch) > 0
+    for module in (augmented_module, ekf_module, ukf_module):
+        assert not [k for k, v in vars(module).items() if isinstance(v, Dispatcher)]
+    est = estimators.make(name, EstimatorSetup())
+    kf = est.kf
+    hooks = [getattr(kf, a) for a in ("inv", "fx", "hx", "fx_sigmas") if hasattr(kf, a)]
+    assert not [h for h in hooks if isinstance(h, Dispatcher)]
+    pure = _run(est, ys, us)
+    # compiled and plain-Python arithmetic (RK4, libm) differ by round-off, which the UKF's
+    # large central weights amplify: the tolerance of tests/test_equivalence.py
+    for a, b in zip(compiled, pure, strict=True):
+        _close(a.state, b.state, rel=1e-9)
+        _close(a.covariance, b.covariance, rel=1e-9)
+        assert b.mass == pytest.approx(a.mass, rel=1e-9)
