@@ -6,7 +6,8 @@ Usage::
 
 prints one row per benchmark (group, name, median, min, IQR in µs, rounds), the speed-up of
 the compiled path over its pure-Python reference, and whether each target of
-:data:`TARGETS_US` is met. ``--strict`` exits with status 1 when a target is missed.
+:data:`TARGETS_US` (µs) and :data:`TARGETS_SPEEDUP` (x over pure Python) is met.
+``--strict`` exits with status 1 when a target is missed.
 The benchmarks are those of :mod:`benchmarks.perf.test_speed` (``docs/performance.md``).
 """
 
@@ -25,6 +26,12 @@ TARGETS_US: dict[tuple[str, str], float] = {
     ("estimator update", "hgo"): 3.0,
     ("controller", "TrackingController.__call__"): 5.0,
     ("plant", "Simulator.step"): 2.0,
+}
+#: Minimum speed-up of the compiled path over its pure-Python reference: (group, target) -> x.
+#: For the EKF and UKF the reference is the same filterpy filter with pure-Python callbacks.
+TARGETS_SPEEDUP: dict[tuple[str, str], float] = {
+    ("estimator update", "ekf"): 5.0,
+    ("estimator update", "ukf"): 5.0,
 }
 GROUP_ORDER = ("estimator update", "plant", "controller", "kernels")
 
@@ -69,8 +76,14 @@ def rows(data: dict[str, Any]) -> list[dict[str, Any]]:
         row["speedup"] = (pure["median"] / row["median"]
                           if impl == "compiled" and pure and row["median"] > 0 else None)
         limit = TARGETS_US.get((group, target)) if impl == "compiled" else None
-        row["limit"] = limit
-        row["met"] = None if limit is None else row["median"] <= limit
+        ratio = TARGETS_SPEEDUP.get((group, target)) if impl == "compiled" else None
+        row["limit"], row["ratio_target"] = limit, ratio
+        if limit is not None:
+            row["met"] = row["median"] <= limit
+        elif ratio is not None:
+            row["met"] = row["speedup"] is not None and row["speedup"] >= ratio
+        else:
+            row["met"] = None
         out.append(row)
     return sorted(out, key=_order)
 
@@ -94,23 +107,25 @@ def markdown(data: dict[str, Any]) -> str:
     ]
     for r in table:
         speed = f"{r['speedup']:.0f}x" if r["speedup"] else ""
-        if r["limit"] is None:
-            verdict = ""
+        word = "met" if r["met"] else "**MISSED**"
+        if r["limit"] is not None:
+            verdict = f"{word} (<= {r['limit']:g} µs)"
+        elif r["ratio_target"] is not None:
+            verdict = f"{word} (>= {r['ratio_target']:g}x pure)"
         else:
-            verdict = f"{'met' if r['met'] else '**MISSED**'} (<= {r['limit']:g} µs)"
+            verdict = ""
         lines.append(
             f"| {r['group']} | {r['target']} | {r['impl']} | {_fmt(r['median'])} "
             f"| {_fmt(r['min'])} | {_fmt(r['iqr'])} | {r['rounds']} | {speed} | {verdict} |"
         )
-    found = {(r["group"], r["target"]) for r in table if r["limit"] is not None}
-    for group, target in TARGETS_US:
+    found = {(r["group"], r["target"]) for r in table if r["met"] is not None}
+    for group, target in (*TARGETS_US, *TARGETS_SPEEDUP):
         if (group, target) not in found:
             lines.append(f"| {group} | {target} | compiled | | | | | | not measured |")
     met = [r for r in table if r["met"]]
     missed = [r for r in table if r["met"] is False]
     lines += ["", f"Targets: {len(met)} met, {len(missed)} missed"
-              + (": " + ", ".join(f"{r['target']} ({_fmt(r['median'])} µs > {r['limit']:g})"
-                                 for r in missed) if missed else ".")]
+              + (": " + ", ".join(r["target"] for r in missed) if missed else ".")]
     return "\n".join(lines)
 
 
@@ -131,7 +146,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.strict:
         table = rows(data)
         measured = {(r["group"], r["target"]) for r in table if r["met"] is not None}
-        if any(r["met"] is False for r in table) or set(TARGETS_US) - measured:
+        if any(r["met"] is False for r in table) or {*TARGETS_US, *TARGETS_SPEEDUP} - measured:
             return 1
     return 0
 
