@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import platform
 import subprocess
@@ -63,12 +64,13 @@ def _rows(job: Job, results: list[RunResult]) -> list[dict[str, Any]]:
 
 
 def run_job(job: Job, root_seed: int, gains: str, out: str | None,
-            series_every: int = 10) -> list[dict[str, Any]]:
+            series_every: int = 10,
+            controller_options: dict[str, float] | None = None) -> list[dict[str, Any]]:
     """Run one job and return its rows; any failure becomes status ``error`` rows."""
     try:
         case = get_case(job.case_ref)
         results = simulate(case, list(job.specs), seed=job.seed, mode=job.mode, gains=gains,
-                           root_seed=root_seed)
+                           root_seed=root_seed, controller_options=controller_options)
     except Exception as exc:  # noqa: BLE001 - recorded in the rows, never aborts the batch
         msg = f"{type(exc).__name__}: {exc} | {traceback.format_exc(limit=1).splitlines()[-1]}"
         return [{"case": job.case, "estimator": s.label, "mode": job.mode, "seed": job.seed,
@@ -123,6 +125,7 @@ def _write_manifest(out: Path, plan: Plan, started: str, ended: str | None, jobs
         "suite_sha256": plan.suite_sha256 or None,
         "root_seed": plan.root_seed,
         "controller_gains": plan.gains,
+        "controller_options": plan.controller_options,
         "estimators": {k: {"name": s.name, "options": dict(s.options)}
                        for k, s in plan.estimator_specs.items()},
         "cases": {c: get_case(c).to_dict() for c in dict.fromkeys(j.case_ref for j in plan.jobs)},
@@ -174,18 +177,20 @@ def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: 
         def emit(rows: list[dict[str, Any]]) -> None:
             for row in rows:
                 if (row["case"], row["estimator"], row["mode"], row["seed"]) not in done:
-                    writer.writerow(row)
+                    writer.writerow({k: "" if isinstance(v, float) and math.isnan(v) else v
+                                     for k, v in row.items()})
             fh.flush()
             if bar is not None:
                 bar.update(len(rows))
 
         if jobs == 1 or len(todo) <= 1:
             for job in todo:
-                emit(run_job(job, plan.root_seed, plan.gains, str(out), series_every))
+                emit(run_job(job, plan.root_seed, plan.gains, str(out), series_every,
+                             plan.controller_options))
         else:
             with ProcessPoolExecutor(max_workers=jobs) as pool:
                 futures = [pool.submit(run_job, job, plan.root_seed, plan.gains, str(out),
-                                       series_every) for job in todo]
+                                       series_every, plan.controller_options) for job in todo]
                 for fut in as_completed(futures):
                     emit(fut.result())
     if bar is not None:

@@ -51,14 +51,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from benchmarks.batch import run_plan
 
     if args.suite:
-        if args.case or args.estimator or args.option:
+        if args.case or args.estimator or args.option or args.controller_lambda is not None:
             raise SuiteError("--suite cannot be combined with --case, --estimator or --option")
         plan = load_suite(args.suite)
     else:
         if not args.case or not args.estimator:
             raise SuiteError("give --suite FILE, or at least one --case and one --estimator")
+        ctrl = {} if args.controller_lambda is None else {"lam": args.controller_lambda}
         plan = plan_from_flags(args.case, args.estimator, args.option or [], args.seeds,
-                               [args.mode], args.controller_gains, args.root_seed)
+                               [args.mode], args.controller_gains, args.root_seed, ctrl)
     df = run_plan(plan, args.out, jobs=args.jobs, progress=not args.quiet,
                   series_every=args.series_every)
     print(summary_table(df))
@@ -105,6 +106,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--root-seed", type=int, default=0, help="root seed (default 0)")
     run.add_argument("--mode", choices=MODES, default="closed")
     run.add_argument("--controller-gains", choices=GAINS, default="lqr")
+    run.add_argument("--controller-lambda", type=float, default=None,
+                     help="λ of the isotropic gains Kp = λ² I, Kd = 2λ I (default 5)")
     run.add_argument("--jobs", type=int, default=None, help="processes (default: cores)")
     run.add_argument("--series-every", type=int, default=10,
                      help="save every N-th sample of the time series (0: none)")

@@ -17,7 +17,9 @@ A suite file (TOML) is data; users add their own::
     cases = ["disturbance_noise"]                # optional: only these cases
 
 Seeds (§6): one root seed per suite; the noise stream of (case, seed) is
-``SeedSequence([root_seed, seed])``, shared by every estimator.
+``SeedSequence([root_seed, crc32(case), seed])``, shared by every estimator.
+``controller_options`` (a table, e.g. ``{ lam = 5.0 }`` for the isotropic gains) go to
+:class:`benchmarks.controller.TrackingController`.
 """
 
 from __future__ import annotations
@@ -67,6 +69,7 @@ class Plan:
     jobs: list[Job]
     root_seed: int = 0
     gains: str = "lqr"
+    controller_options: dict[str, float] = field(default_factory=dict)
     suite_file: str = ""
     suite_sha256: str = ""
     estimator_specs: dict[str, EstimatorSpec] = field(default_factory=dict)
@@ -132,8 +135,29 @@ def _jobs(cases: list[str], modes: list[str], specs: list[EstimatorSpec],
     return jobs
 
 
+CONTROLLER_OPTIONS = ("lam", "torque_limit", "mass_grid")
+
+
+def check_controller_options(options: Any, where: str) -> dict[str, float]:
+    """Validate controller options: known keys, numbers > 0; errors name ``where`` and key."""
+    if not isinstance(options, dict):
+        raise SuiteError(f"{where} must be a table of {list(CONTROLLER_OPTIONS)}, "
+                         f"got {options!r}")
+    out = {}
+    for key, value in options.items():
+        if key not in CONTROLLER_OPTIONS:
+            raise SuiteError(f"{where}: unknown key {key!r} (value {value!r}); "
+                             f"valid keys: {list(CONTROLLER_OPTIONS)}")
+        if (not isinstance(value, (int, float)) or isinstance(value, bool)
+                or not value > 0 or value == float("inf")):
+            raise SuiteError(f"{where}: key {key!r} must be a finite number > 0, got {value!r}")
+        out[key] = float(value)
+    return out
+
+
 def plan_from_flags(cases: list[str], names: list[str], options: list[str], seeds: int,
-                    modes: list[str], gains: str, root_seed: int = 0) -> Plan:
+                    modes: list[str], gains: str, root_seed: int = 0,
+                    controller_options: dict[str, float] | None = None) -> Plan:
     """A plan from the command line: every case x estimator, ``seeds`` seeds each."""
     if seeds < 1:
         raise SuiteError(f"--seeds must be >= 1, got {seeds}")
@@ -152,11 +176,12 @@ def plan_from_flags(cases: list[str], names: list[str], options: list[str], seed
     for spec in specs:  # options are checked now, not in a worker halfway through
         spec.build(estimators.EstimatorSetup())
     jobs = _jobs(cases, modes, specs, {}, {c: list(range(seeds)) for c in cases})
-    return Plan(jobs, root_seed, gains, estimator_specs={s.label: s for s in specs})
+    ctrl = check_controller_options(controller_options or {}, "controller options")
+    return Plan(jobs, root_seed, gains, ctrl, estimator_specs={s.label: s for s in specs})
 
 
-_SUITE_KEYS = {"description", "root_seed", "modes", "controller_gains", "cases", "seeds",
-               "estimators"}
+_SUITE_KEYS = {"description", "root_seed", "modes", "controller_gains", "controller_options",
+               "cases", "seeds", "estimators"}
 _SPEC_KEYS = {"name", "options", "cases"}
 
 
@@ -189,6 +214,8 @@ def load_suite(path: str | Path) -> Plan:
     gains = data.get("controller_gains", "lqr")
     if gains not in GAINS:
         raise fail("controller_gains", gains, f"one of {list(GAINS)}")
+    ctrl = check_controller_options(data.get("controller_options", {}),
+                                    f"{path}: key 'controller_options'")
     cases = data.get("cases")
     if not isinstance(cases, list) or not cases or not all(isinstance(c, str) for c in cases):
         raise fail("cases", cases, "a non-empty list of case names or files")
@@ -237,5 +264,5 @@ def load_suite(path: str | Path) -> Plan:
     seed_lists = {c: _seeds_for(c, counts.get("stochastic", 1), counts.get("deterministic", 1))
                   for c in cases}
     jobs = _jobs(cases, modes, specs, only, seed_lists)
-    return Plan(jobs, root_seed, gains, str(path), hashlib.sha256(raw).hexdigest(),
+    return Plan(jobs, root_seed, gains, ctrl, str(path), hashlib.sha256(raw).hexdigest(),
                 {s.label: s for s in specs})

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 import traceback
+import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -87,9 +88,13 @@ class _Track:
                 self.nees[k] = np.nan
 
 
-def seed_sequence(root_seed: int, seed: int) -> np.random.SeedSequence:
-    """The noise stream of one (case, seed), shared by every estimator (§6)."""
-    return np.random.SeedSequence([int(root_seed), int(seed)])
+def seed_sequence(root_seed: int, case: str, seed: int) -> np.random.SeedSequence:
+    """The noise stream of one (case, seed), shared by every estimator (§6).
+
+    ``SeedSequence([root_seed, crc32(case), seed])``: cases get independent streams, and the
+    estimators of one (case, seed) see the same noise.
+    """
+    return np.random.SeedSequence([int(root_seed), zlib.crc32(case.encode()), int(seed)])
 
 
 def _finite(est: Estimate) -> bool:
@@ -149,7 +154,7 @@ def simulate(
     tracks = {lab: _Track(n, True) for lab in labels}
     plant_status, plant_message, stop = "ok", "", n
 
-    y = sim.reset(seed_sequence(root_seed, seed))
+    y = sim.reset(seed_sequence(root_seed, case.name, seed))
     current: dict[str, Estimate] = {}
     for lab, est in ests.items():
         _guarded(tracks[lab], 0, current, lab, est.reset, y)

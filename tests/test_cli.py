@@ -1,5 +1,6 @@
 """The command-line interface and the batch: results.csv, reproducibility, resume, errors."""
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -106,3 +107,29 @@ def test_option_targets_one_estimator(tmp_path, short_case):
     df = read_results(out / "results.csv").set_index("estimator")
     assert '"theta": 20' in df.loc["ahgo", "options"]
     assert "theta" not in df.loc["hgo", "options"]
+
+
+def test_isotropic_gains_from_the_command_line_diverge(tmp_path):
+    out = tmp_path / "iso"
+    assert main(["run", "--case", "nominal", "--estimator", "oracle", "--controller-gains",
+                 "isotropic", "--controller-lambda", "10", "--quiet", "--out", str(out)]) == 0
+    row = read_results(out / "results.csv").iloc[0]
+    assert row["status"] == "diverged" and row["t_end"] < 20.0
+    manifest = (out / "manifest.json").read_text()
+    assert '"lam": 10.0' in manifest and '"controller_gains": "isotropic"' in manifest
+
+
+def test_bad_controller_lambda_exits_2(tmp_path, capsys):
+    assert main(["run", "--case", "nominal", "--estimator", "oracle", "--controller-lambda",
+                 "-1", "--quiet", "--out", str(tmp_path / "o")]) == 2
+    assert "'lam'" in capsys.readouterr().err
+
+
+def test_cases_get_independent_noise_streams():
+    from benchmarks.runner import seed_sequence
+
+    a = np.random.default_rng(seed_sequence(0, "nominal", 3)).random(4)
+    b = np.random.default_rng(seed_sequence(0, "disturbance_noise", 3)).random(4)
+    c = np.random.default_rng(seed_sequence(0, "nominal", 3)).random(4)
+    assert not np.allclose(a, b)
+    np.testing.assert_array_equal(a, c)

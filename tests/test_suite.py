@@ -79,3 +79,14 @@ def test_broken_suite_on_the_command_line_exits_2(tmp_path, capsys):
     assert main(["run", "--suite", str(path), "--quiet", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "broken_suite.toml" in err and "root_seed" in err
+
+
+def test_controller_options_in_a_suite(tmp_path):
+    path = tmp_path / "iso.toml"
+    path.write_text(BASE.replace("root_seed = 3", 'root_seed = 3\ncontroller_gains = "isotropic"'
+                                 "\ncontroller_options = { lam = 8.0 }"))
+    assert load_suite(path).controller_options == {"lam": 8.0}
+    path.write_text(BASE.replace("root_seed = 3", "root_seed = 3\ncontroller_options = "
+                                 "{ lamda = 8.0 }"))
+    with pytest.raises(SuiteError, match=r"iso.toml.*controller_options.*lamda"):
+        load_suite(path)
