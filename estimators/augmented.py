@@ -51,7 +51,7 @@ import numpy as np
 from estimators.base import Estimate, Estimator, EstimatorSetup
 from estimators.highgain import initial_mass, initial_state
 from plant._jit import jit
-from plant.kernels import fg, fg_dmass
+from plant.kernels import fg, fg_dmass, inertias
 from plant.params import RobotParams
 
 #: Dimension of the augmented state ``z = [X; M]``.
@@ -104,17 +104,9 @@ def fg_jacobian(psi, xd, psid, deltad, mass, p):
         is :func:`plant.kernels.fg_dmass`; the others are derived by hand from §2 with
         ``dI3/dpsi = I3'``, ``dI3'/dpsi = 2 m_u l² (c² - s²)``, ``dDen/dpsi = 2 b² s c``.
     """
-    m_w, R, D, J_w, K_w, m_l, J_l, K_l, l, g = (
-        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9]
-    )
-    m_u = mass - m_l
-    s = math.sin(psi)
-    c = math.cos(psi)
-    I1 = mass + 2.0 * m_w + 2.0 * J_w / (R * R)
-    b = m_u * l
-    I2 = J_l + m_u * l * l
-    I3 = K_l + m_u * l * l * s * s + 2.0 * K_w + (m_w + J_w / (R * R)) * D * D / 2.0
-    I3p = 2.0 * m_u * l * l * s * c
+    R, D, l, g = p[1], p[2], p[8], p[9]
+    m_u = mass - p[5]
+    s, c, I1, b, I2, I3, I3p = inertias(psi, mass, p)
     dI3p = 2.0 * m_u * l * l * (c * c - s * s)  # d I3' / d psi
     den = I1 * I2 - b * b * c * c
     dden = 2.0 * b * b * c * s  # d Den / d psi

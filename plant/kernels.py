@@ -20,11 +20,14 @@ from plant._jit import jit
 
 
 @jit
-def fg(psi, xd, psid, deltad, mass, p):
-    """Return ``(f1, f2, f3, g11, g21, g32)`` of §2 at pitch ``psi``, velocities and mass ``M``."""
-    m_w, R, D, J_w, K_w, m_l, J_l, K_l, l, g = (
-        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9]
-    )
+def inertias(psi, mass, p):
+    """Return ``(s, c, I1, b, I2, I3, I3')`` of §2 at pitch ``psi`` and body mass ``M``.
+
+    ``s = sin psi``, ``c = cos psi``, ``I1 = M + 2 m_w + 2 J_w/R²``, ``b = m_u l``,
+    ``I2 = J_l + m_u l²``, ``I3 = K_l + m_u l² s² + 2 K_w + (m_w + J_w/R²) D²/2``,
+    ``I3' = 2 m_u l² s c`` with ``m_u = M - m_l``. Shared by every kernel of the model.
+    """
+    m_w, R, D, J_w, K_w, m_l, J_l, K_l, l = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
     m_u = mass - m_l
     s = math.sin(psi)
     c = math.cos(psi)
@@ -33,6 +36,14 @@ def fg(psi, xd, psid, deltad, mass, p):
     I2 = J_l + m_u * l * l
     I3 = K_l + m_u * l * l * s * s + 2.0 * K_w + (m_w + J_w / (R * R)) * D * D / 2.0
     I3p = 2.0 * m_u * l * l * s * c
+    return s, c, I1, b, I2, I3, I3p
+
+
+@jit
+def fg(psi, xd, psid, deltad, mass, p):
+    """Return ``(f1, f2, f3, g11, g21, g32)`` of §2 at pitch ``psi``, velocities and mass ``M``."""
+    R, D, g = p[1], p[2], p[9]
+    s, c, I1, b, I2, I3, I3p = inertias(psi, mass, p)
     den = I1 * I2 - b * b * c * c
     r1 = b * s * (psid * psid + deltad * deltad)
     r2 = b * g * s + 0.5 * I3p * deltad * deltad
@@ -48,17 +59,8 @@ def fg(psi, xd, psid, deltad, mass, p):
 @jit
 def fg_dmass(psi, xd, psid, deltad, mass, p):
     """Return the analytic derivatives of ``(f1, f2, f3, g11, g21, g32)`` with respect to M."""
-    m_w, R, D, J_w, K_w, m_l, J_l, K_l, l, g = (
-        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9]
-    )
-    m_u = mass - m_l
-    s = math.sin(psi)
-    c = math.cos(psi)
-    I1 = mass + 2.0 * m_w + 2.0 * J_w / (R * R)
-    b = m_u * l
-    I2 = J_l + m_u * l * l
-    I3 = K_l + m_u * l * l * s * s + 2.0 * K_w + (m_w + J_w / (R * R)) * D * D / 2.0
-    I3p = 2.0 * m_u * l * l * s * c
+    R, D, l, g = p[1], p[2], p[8], p[9]
+    s, c, I1, b, I2, I3, I3p = inertias(psi, mass, p)
     # derivatives of the inertias with respect to M (m_u = M - m_l)
     dI1 = 1.0
     db = l
@@ -188,16 +190,8 @@ def rk4_plant_tuple(X, u, mass, p, dist, t, dt):
 @jit
 def energy_k(psi, xd, psid, deltad, mass, p):
     """Total mechanical energy ``E`` of §2 (potential zero at the axle)."""
-    m_w, R, D, J_w, K_w, m_l, J_l, K_l, l, g = (
-        p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9]
-    )
-    m_u = mass - m_l
-    s = math.sin(psi)
-    c = math.cos(psi)
-    I1 = mass + 2.0 * m_w + 2.0 * J_w / (R * R)
-    b = m_u * l
-    I2 = J_l + m_u * l * l
-    I3 = K_l + m_u * l * l * s * s + 2.0 * K_w + (m_w + J_w / (R * R)) * D * D / 2.0
+    g = p[9]
+    s, c, I1, b, I2, I3, _ = inertias(psi, mass, p)
     return (0.5 * I1 * xd * xd + b * c * xd * psid + 0.5 * I2 * psid * psid
             + 0.5 * I3 * deltad * deltad + b * g * c)
 

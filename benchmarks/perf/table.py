@@ -80,8 +80,8 @@ def rows(data: dict[str, Any]) -> list[dict[str, Any]]:
         row["limit"], row["ratio_target"] = limit, ratio
         if limit is not None:
             row["met"] = row["median"] <= limit
-        elif ratio is not None:
-            row["met"] = row["speedup"] is not None and row["speedup"] >= ratio
+        elif ratio is not None and row["speedup"] is not None:
+            row["met"] = row["speedup"] >= ratio
         else:
             row["met"] = None
         out.append(row)
@@ -110,7 +110,7 @@ def markdown(data: dict[str, Any]) -> str:
         word = "met" if r["met"] else "**MISSED**"
         if r["limit"] is not None:
             verdict = f"{word} (<= {r['limit']:g} µs)"
-        elif r["ratio_target"] is not None:
+        elif r["ratio_target"] is not None and r["met"] is not None:
             verdict = f"{word} (>= {r['ratio_target']:g}x pure)"
         else:
             verdict = ""
