@@ -2,18 +2,25 @@
 
 ``DIR/results.csv`` gets one row per (case, estimator, mode, seed), appended as soon as its
 run finishes, so a killed batch loses only the runs in flight; running again with the same
-``DIR`` skips the rows already there. At the end the file is rewritten in plan order, so the
-same plan gives the same file whatever ``jobs`` was. ``DIR/series/`` holds each run's time
+``DIR`` skips the rows already there. Each row carries a ``config`` fingerprint (the case,
+the estimator and its options, the mode, seeds, controller and a hash of the suite's source
+code): a row of the plan made with other settings or other code is never taken as done, the
+batch stops with an error instead (``fresh=True`` starts over). A row cut off by a kill is
+dropped and run again. At the end the file is rewritten in plan order, so the same plan gives
+the same file whatever ``jobs`` was. ``DIR/series/`` holds each run's time
 series (decimated) for the report; ``DIR/manifest.json`` what was run, with which versions.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
+import io
 import json
 import math
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import traceback
@@ -29,13 +36,43 @@ import pandas as pd
 from benchmarks.cases import get_case
 from benchmarks.metrics import METRICS, compute_metrics
 from benchmarks.plan import Job, Plan
-from benchmarks.runner import RunResult, simulate
+from benchmarks.runner import EstimatorSpec, RunResult, simulate
 
 KEY = ["case", "estimator", "mode", "seed"]
-COLUMNS = [*KEY, "status", "message", "t_end", *METRICS, "options"]
+COLUMNS = [*KEY, "status", "message", "t_end", *METRICS, "options", "config"]
 #: Metrics that measure time on this machine: the only columns that differ between two runs.
 TIMING_COLUMNS = ("update_us_mean", "update_us_p95")
 PACKAGES = ("twsbr-bench", "numpy", "scipy", "pandas", "filterpy", "numba", "matplotlib")
+#: Packages whose source decides the numbers of a run (hashed into every row's ``config``).
+CODE_PACKAGES = ("plant", "estimators", "benchmarks")
+
+
+class BatchError(ValueError):
+    """A batch that cannot run or resume: the message says what and where."""
+
+
+def code_hash() -> str:
+    """SHA-256 over the Python source of :data:`CODE_PACKAGES` (their ``perf`` folder aside)."""
+    digest = hashlib.sha256()
+    for pkg in CODE_PACKAGES:
+        root = Path(__import__(pkg).__file__).parent
+        for path in sorted(root.rglob("*.py")):
+            if "perf" in path.relative_to(root).parts:
+                continue
+            digest.update(str(path.relative_to(root.parent)).encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def row_config(plan: Plan, job: Job, spec: EstimatorSpec, code: str) -> str:
+    """Fingerprint of everything that decides one row's numbers (16 hex digits)."""
+    blob = json.dumps({
+        "case": get_case(job.case_ref).to_dict(), "estimator": spec.name,
+        "options": dict(spec.options), "mode": job.mode, "seed": job.seed,
+        "root_seed": plan.root_seed, "gains": plan.gains,
+        "controller_options": plan.controller_options, "code": code,
+    }, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
 def series_path(out: Path, case: str, estimator: str, mode: str, seed: int) -> Path:
@@ -86,16 +123,72 @@ def run_job(job: Job, root_seed: int, gains: str, out: str | None,
 
 
 def read_results(path: Path) -> pd.DataFrame:
-    """Read a ``results.csv``; an empty frame with the columns if there is none."""
+    """Read a ``results.csv``; an empty frame with the columns if there is none.
+
+    Raises :class:`BatchError` naming the file when its columns are not those of
+    :data:`COLUMNS` (another tool's file, or one of another version of the suite).
+    """
+    path = Path(path)
     if not path.exists() or path.stat().st_size == 0:
         return pd.DataFrame(columns=COLUMNS)
-    return pd.read_csv(path, keep_default_na=False, na_values=["nan", "NaN", ""])
+    try:
+        df = pd.read_csv(path, keep_default_na=False, na_values=["nan", "NaN", ""],
+                         dtype={"case": str, "estimator": str, "mode": str, "status": str,
+                                "message": str, "options": str, "config": str})
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise BatchError(f"{path}: not a readable results.csv: {exc}") from None
+    missing = [c for c in COLUMNS if c not in df.columns]
+    if missing:
+        raise BatchError(f"{path}: not a results.csv of this suite version: missing columns "
+                         f"{missing}")
+    return df
 
 
-def _done_keys(path: Path) -> set[tuple[str, str, str, int]]:
-    df = read_results(path)
-    return {(str(r.case), str(r.estimator), str(r.mode), int(r.seed))
-            for r in df[KEY].itertuples(index=False)}
+def _key_of(row: Any) -> tuple[str, str, str, int]:
+    return str(row.case), str(row.estimator), str(row.mode), int(row.seed)
+
+
+def _repair(csv_path: Path, expected: dict[tuple[str, str, str, int], str]) -> set:
+    """Check the rows already in ``csv_path`` against the plan; return the keys done.
+
+    A last line without its newline (a row cut off by a kill) and rows without a status or
+    fingerprint are dropped, so they run again. A row of the plan whose fingerprint differs
+    raises :class:`BatchError`: its numbers were made with other settings or other code.
+    """
+    if not csv_path.exists() or csv_path.stat().st_size == 0:
+        return set()
+    raw = csv_path.read_bytes()
+    if not raw.endswith(b"\n"):
+        raw = raw[: raw.rfind(b"\n") + 1]
+        csv_path.write_bytes(raw)
+    df = read_results(csv_path)
+    valid = df["status"].isin(["ok", "diverged", "error"]) & df["config"].notna()
+    valid &= df["seed"].notna()
+    if not valid.all():
+        df = df[valid]
+        _write_csv(df, csv_path)
+    stale = [k for r in df.itertuples(index=False)
+             if (k := _key_of(r)) in expected and expected[k] != r.config]
+    if stale:
+        shown = ", ".join("/".join(map(str, k)) for k in stale[:3])
+        raise BatchError(
+            f"{csv_path}: {len(stale)} row(s) of this plan were made with other settings or "
+            f"other code ({shown}{', ...' if len(stale) > 3 else ''}); use a new --out, or "
+            "--fresh to discard the results in it")
+    return {_key_of(r) for r in df.itertuples(index=False)}
+
+
+def _write_csv(df: pd.DataFrame, path: Path) -> None:
+    tmp = path.with_suffix(".tmp")
+    df.to_csv(tmp, index=False, columns=COLUMNS, float_format="%.17g")
+    os.replace(tmp, path)
+
+
+def _csv_line(row: dict[str, Any]) -> str:
+    buf = io.StringIO()
+    csv.DictWriter(buf, fieldnames=COLUMNS).writerow(
+        {k: "" if isinstance(v, float) and math.isnan(v) else v for k, v in row.items()})
+    return buf.getvalue()
 
 
 def _git_commit() -> str:
@@ -151,15 +244,32 @@ def _now() -> str:
 
 
 def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: bool = True,
-             series_every: int = 10) -> pd.DataFrame:
-    """Run every job of ``plan`` not yet in ``out/results.csv`` and return all rows."""
+             series_every: int = 10, fresh: bool = False) -> pd.DataFrame:
+    """Run every job of ``plan`` not yet in ``out/results.csv`` and return all rows.
+
+    ``fresh=True`` first discards ``results.csv``, ``manifest.json`` and ``series/`` of
+    ``out``. Raises :class:`BatchError` for bad arguments, an ``out`` that is a file, or rows
+    in ``out`` made with other settings or code.
+    """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if jobs is None:
+        jobs = os.cpu_count() or 1
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise BatchError(f"--jobs must be an integer >= 1, got {jobs!r}")
+    if series_every < 0:
+        raise BatchError(f"--series-every must be >= 0 (0: no series), got {series_every}")
+    if out.exists() and not out.is_dir():
+        raise BatchError(f"--out {out} is a file, not a folder")
     csv_path = out / "results.csv"
-    jobs = jobs or os.cpu_count() or 1
-    if jobs < 1:
-        raise ValueError(f"--jobs must be >= 1, got {jobs}")
-    done = _done_keys(csv_path)
+    if fresh:
+        for name in ("results.csv", "manifest.json"):
+            (out / name).unlink(missing_ok=True)
+        shutil.rmtree(out / "series", ignore_errors=True)
+    out.mkdir(parents=True, exist_ok=True)
+    code = code_hash()
+    configs = {(job.case, spec.label, job.mode, job.seed): row_config(plan, job, spec, code)
+               for job in plan.jobs for spec in job.specs}
+    done = _repair(csv_path, configs)
     todo = [j for j in plan.jobs if not all(k in done for k in j.keys())]
     started = _now()
     _write_manifest(out, plan, started, None, jobs)
@@ -170,16 +280,16 @@ def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: 
         bar = tqdm(total=sum(len(j.specs) for j in todo), unit="run", file=sys.stderr,
                    desc="twsbr-bench", dynamic_ncols=True)
     with csv_path.open("a", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
         if new_file:
-            writer.writeheader()
+            fh.write(",".join(COLUMNS) + "\r\n")
 
         def emit(rows: list[dict[str, Any]]) -> None:
             for row in rows:
-                if (row["case"], row["estimator"], row["mode"], row["seed"]) not in done:
-                    writer.writerow({k: "" if isinstance(v, float) and math.isnan(v) else v
-                                     for k, v in row.items()})
-            fh.flush()
+                key = (row["case"], row["estimator"], row["mode"], row["seed"])
+                if key not in done:
+                    row["config"] = configs[key]
+                    fh.write(_csv_line(row))  # one write per row: a kill cuts at most one
+                    fh.flush()
             if bar is not None:
                 bar.update(len(rows))
 
@@ -196,9 +306,7 @@ def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: 
     if bar is not None:
         bar.close()
     df = _sorted(read_results(csv_path), plan)
-    tmp = csv_path.with_suffix(".tmp")
-    df.to_csv(tmp, index=False, columns=COLUMNS, float_format="%.17g")
-    os.replace(tmp, csv_path)
+    _write_csv(df, csv_path)
     _write_manifest(out, plan, started, _now(), jobs)
     return df
 

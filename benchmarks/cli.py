@@ -35,9 +35,13 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def summary_table(df: pd.DataFrame) -> str:
-    """Mean over seeds of the headline metrics, one line per (case, estimator, mode)."""
+    """Mean over the seeds with status ok of the headline metrics, per (case, estimator, mode).
+
+    ``runs`` counts every row, ``ok`` those with status ok (as in the report).
+    """
     if df.empty:
         return "(no rows)"
+    df = df.assign(**{c: df[c].where(df["status"].eq("ok")) for c in SUMMARY_COLUMNS[4:]})
     agg = (df.assign(ok=df["status"].eq("ok"))
              .groupby(["case", "estimator", "mode"], sort=False)
              .agg(runs=("seed", "size"), ok=("ok", "sum"),
@@ -61,13 +65,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
         plan = plan_from_flags(args.case, args.estimator, args.option or [], args.seeds,
                                [args.mode], args.controller_gains, args.root_seed, ctrl)
     df = run_plan(plan, args.out, jobs=args.jobs, progress=not args.quiet,
-                  series_every=args.series_every)
+                  series_every=args.series_every, fresh=args.fresh)
     print(summary_table(df))
     print(f"\n{len(df)} rows in {args.out}/results.csv")
     bad = df[df["status"] != "ok"]
     for row in bad.itertuples():
         print(f"  {row.case} / {row.estimator} / {row.mode} / seed {row.seed}: {row.status}"
               f" {row.message}")
+    errors = int((df["status"] == "error").sum())
+    if errors:
+        print(f"twsbr-bench: {errors} run(s) ended with status error (see above)",
+              file=sys.stderr)
+        return 1
     return 0
 
 
@@ -112,6 +121,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--series-every", type=int, default=10,
                      help="save every N-th sample of the time series (0: none)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--fresh", action="store_true",
+                     help="discard the results already in --out instead of resuming")
     run.add_argument("--out", required=True, help="output folder")
     report = sub.add_parser("report", help="markdown report with tables and figures")
     report.add_argument("--results", required=True, help="folder written by `run`")
@@ -135,7 +146,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "check": _cmd_check}
     try:
         return commands[args.command](args)
-    except (CaseError, SuiteError, ValueError) as exc:
+    except (CaseError, SuiteError, ValueError, OSError) as exc:
         print(f"twsbr-bench: error: {exc}", file=sys.stderr)
         return 2
 

@@ -6,8 +6,8 @@ status::
 
     suite = "gate"
     [tolerance.track_x_rms]
-    abs = 0.002      # a change counts beyond max(abs, rel * |baseline|)
-    rel = 0.05
+    abs = 0.0001     # a change counts beyond max(abs, rel * |baseline|)
+    rel = 0.01
     [[run]]
     case = "nominal"
     estimator = "ahgo"
@@ -24,6 +24,7 @@ never gated (shared machines are noisy).
 from __future__ import annotations
 
 import math
+import sys
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,13 +37,17 @@ from benchmarks.plan import SUITES_DIR, SuiteError, load_suite
 BASELINE = Path(__file__).with_name("baseline.toml")
 #: Gated accuracy metrics (lower is better) and their default tolerances (abs, rel).
 DEFAULT_TOLERANCE: dict[str, tuple[float, float]] = {
-    "track_x_rms": (0.002, 0.05),
-    "psi_max": (0.002, 0.05),
-    "mass_final_err_pct": (0.1, 0.10),
-    "mass_settle_s": (0.25, 0.10),
-    "vel_x_rms": (0.0005, 0.10),
-    "vel_psi_rms": (0.001, 0.10),
-    "vel_delta_rms": (0.0005, 0.10),
+    # The gate's runs are deterministic (fixed seeds): the tolerances only absorb round-off
+    # between machines, 1 % relative with absolute floors far below the metrics' sizes.
+    "track_x_rms": (1e-4, 0.01),       # m
+    "psi_max": (1e-4, 0.01),           # rad
+    "mass_final_err_pct": (0.01, 0.01),  # % of M
+    "mass_rms_err": (1e-4, 0.01),      # kg
+    "mass_std_after10": (1e-4, 0.01),  # kg
+    "mass_settle_s": (0.01, 0.01),     # s
+    "vel_x_rms": (1e-5, 0.01),         # m/s
+    "vel_psi_rms": (1e-5, 0.01),       # rad/s
+    "vel_delta_rms": (1e-5, 0.01),     # rad/s
 }
 REPORTED_ONLY = ("update_us_mean",)
 _STATUS_RANK = {"ok": 0, "diverged": 1, "error": 2}
@@ -251,17 +256,23 @@ def run_check(baseline_path: str | Path = BASELINE, *, update: bool = False,
         baseline = load_baseline(baseline_path)
     except BaselineError as exc:
         if not (update and not baseline_path.exists()):
-            print(f"twsbr-bench check: error: {exc}")
+            print(f"twsbr-bench check: error: {exc}", file=sys.stderr)
             return 2
         baseline = Baseline(baseline_path, "gate", dict(DEFAULT_TOLERANCE), {})
+    if update and not baseline_path.parent.is_dir():
+        print(f"twsbr-bench check: error: --baseline {baseline_path}: no folder "
+              f"{baseline_path.parent} to write it in", file=sys.stderr)
+        return 2
     suite_file = _suite_path(baseline.suite, baseline_path)
     try:
         plan = load_suite(suite_file)
     except (SuiteError, ValueError) as exc:
-        print(f"twsbr-bench check: error: {baseline_path}: key 'suite': {exc}")
+        print(f"twsbr-bench check: error: {baseline_path}: key 'suite': {exc}", file=sys.stderr)
         return 2
     with tempfile.TemporaryDirectory(prefix="twsbr-gate-") as tmp:
-        df = run_plan(plan, out or tmp, jobs=jobs, progress=progress, series_every=0)
+        # never resume: the gate judges the code as it is now
+        df = run_plan(plan, out or tmp, jobs=jobs, progress=progress, series_every=0,
+                      fresh=True)
     current = summarise(df)
     if update:
         write_baseline(baseline_path, baseline.suite, baseline.tolerance, current)

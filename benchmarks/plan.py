@@ -118,6 +118,21 @@ def _seeds_for(case_name: str, stochastic: int, deterministic: int) -> list[int]
     return list(range(stochastic if get_case(case_name).stochastic else deterministic))
 
 
+def unique_cases(refs: list[str], where: str = "--case") -> list[str]:
+    """Drop repeated case references; two different files with one case name are an error."""
+    names: dict[str, str] = {}
+    out = []
+    for ref in refs:
+        name = get_case(ref).name
+        if name in names and names[name] != ref:
+            raise SuiteError(f"{where}: {names[name]!r} and {ref!r} are both case {name!r}; "
+                             "case names must be unique in a batch")
+        if name not in names:
+            names[name] = ref
+            out.append(ref)
+    return out
+
+
 def _jobs(cases: list[str], modes: list[str], specs: list[EstimatorSpec],
           only: dict[str, list[str] | None], seeds: dict[str, list[int]]) -> list[Job]:
     jobs = []
@@ -161,6 +176,8 @@ def plan_from_flags(cases: list[str], names: list[str], options: list[str], seed
     """A plan from the command line: every case x estimator, ``seeds`` seeds each."""
     if seeds < 1:
         raise SuiteError(f"--seeds must be >= 1, got {seeds}")
+    if root_seed < 0:
+        raise SuiteError(f"--root-seed must be >= 0, got {root_seed}")
     for name in names:
         estimators.get(name)
     for mode in modes:
@@ -168,8 +185,7 @@ def plan_from_flags(cases: list[str], names: list[str], options: list[str], seed
             raise SuiteError(f"unknown mode {mode!r}; valid: {list(MODES)}")
     if gains not in GAINS:
         raise SuiteError(f"unknown controller gains {gains!r}; valid: {list(GAINS)}")
-    for case in cases:
-        get_case(case)
+    cases = unique_cases(cases)
     labels = list(dict.fromkeys(names))
     per = parse_options(options, labels)
     specs = [EstimatorSpec(lab, lab, per[lab]) for lab in labels]
@@ -219,11 +235,10 @@ def load_suite(path: str | Path) -> Plan:
     cases = data.get("cases")
     if not isinstance(cases, list) or not cases or not all(isinstance(c, str) for c in cases):
         raise fail("cases", cases, "a non-empty list of case names or files")
-    for case in cases:
-        try:
-            get_case(case)
-        except CaseError as exc:
-            raise SuiteError(f"{path}: key 'cases': {exc}") from None
+    try:
+        cases = unique_cases(cases, f"{path}: key 'cases'")
+    except CaseError as exc:
+        raise SuiteError(f"{path}: key 'cases': {exc}") from None
     seeds = data.get("seeds", {})
     if not isinstance(seeds, dict):
         raise fail("seeds", seeds, "a table")

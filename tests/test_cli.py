@@ -133,3 +133,84 @@ def test_cases_get_independent_noise_streams():
     c = np.random.default_rng(seed_sequence(0, "nominal", 3)).random(4)
     assert not np.allclose(a, b)
     np.testing.assert_array_equal(a, c)
+
+
+def test_resume_drops_a_row_cut_off_mid_write(tmp_path, short_case):
+    args = ["run", "--case", short_case, "--estimator", "ahgo", "--estimator", "hgo",
+            "--seeds", "2", "--quiet", "--jobs", "1"]
+    full, part = tmp_path / "full", tmp_path / "part"
+    assert main([*args, "--out", str(full)]) == 0
+    assert main([*args, "--out", str(part)]) == 0
+    text = (part / "results.csv").read_text()
+    (part / "results.csv").write_text(text[: len(text) - 40])  # a kill in the middle of a row
+    assert main([*args, "--out", str(part)]) == 0
+    pd.testing.assert_frame_equal(_deterministic(read_results(part / "results.csv")),
+                                  _deterministic(read_results(full / "results.csv")))
+
+
+def test_resume_refuses_rows_made_with_other_settings(tmp_path, short_case, capsys):
+    out = str(tmp_path / "o")
+    base = ["run", "--case", short_case, "--estimator", "ahgo", "--quiet", "--out", out]
+    assert main(base) == 0
+    before = (tmp_path / "o" / "results.csv").read_text()
+    assert main([*base, "--option", "theta=20"]) == 2
+    err = capsys.readouterr().err
+    assert "other settings" in err and "--fresh" in err
+    assert (tmp_path / "o" / "results.csv").read_text() == before  # nothing lost
+    assert main([*base, "--root-seed", "5"]) == 2
+    assert main([*base, "--option", "theta=20", "--fresh"]) == 0
+    row = read_results(tmp_path / "o" / "results.csv").iloc[0]
+    assert '"theta": 20' in row["options"]
+
+
+def test_a_repeated_case_runs_once(tmp_path, short_case):
+    out = tmp_path / "o"
+    assert main(["run", "--case", short_case, "--case", short_case, "--estimator", "hgo",
+                 "--quiet", "--out", str(out)]) == 0
+    assert len(read_results(out / "results.csv")) == 1
+
+
+def test_an_estimator_error_row_makes_run_exit_1(tmp_path, short_case, monkeypatch, capsys):
+    from estimators.hgo import HighGainObserver
+
+    def broken(self, t, y, u):
+        raise RuntimeError("broken on purpose")
+
+    monkeypatch.setattr(HighGainObserver, "update", broken)
+    out = tmp_path / "o"
+    assert main(["run", "--case", short_case, "--estimator", "hgo", "--estimator", "ahgo",
+                 "--quiet", "--jobs", "1", "--out", str(out)]) == 1
+    df = read_results(out / "results.csv").set_index("estimator")
+    assert df.loc["hgo", "status"] == "error" and "broken on purpose" in df.loc["hgo", "message"]
+    assert df.loc["ahgo", "status"] == "ok"  # the batch went on
+    assert "status error" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--jobs", "0"], "--jobs"),
+        (["--series-every", "-3"], "--series-every"),
+        (["--root-seed", "-1"], "--root-seed"),
+    ],
+)
+def test_bad_batch_arguments_exit_2(tmp_path, short_case, capsys, extra, message):
+    assert main(["run", "--case", short_case, "--estimator", "hgo", "--quiet",
+                 "--out", str(tmp_path / "o"), *extra]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_out_that_is_a_file_and_a_foreign_csv_exit_2(tmp_path, short_case, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    assert main(["run", "--case", short_case, "--estimator", "hgo", "--quiet",
+                 "--out", str(afile)]) == 2
+    assert "is a file" in capsys.readouterr().err
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "results.csv").write_text("a,b\n1,2\n")
+    assert main(["run", "--case", short_case, "--estimator", "hgo", "--quiet",
+                 "--out", str(foreign)]) == 2
+    assert "missing columns" in capsys.readouterr().err
+    assert main(["report", "--results", str(foreign), "--out", str(tmp_path / "r")]) == 2
+    assert "missing columns" in capsys.readouterr().err

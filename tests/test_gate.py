@@ -81,7 +81,25 @@ def test_a_baseline_with_a_typo_exits_2_naming_the_key(tmp_path, capsys, text, k
     path = tmp_path / "baseline.toml"
     path.write_text(text)
     assert main(["check", "--baseline", str(path), "--quiet"]) == 2
-    assert key in capsys.readouterr().out
+    assert key in capsys.readouterr().err
+
+
+def test_check_with_out_never_resumes_stale_results(small_gate, tmp_path, capsys):
+    """A worse estimator fails even when --out holds the results of the good one."""
+    suite, baseline, case = small_gate
+    out = tmp_path / "gate_out"
+    assert main(["check", "--baseline", str(baseline), "--quiet", "--jobs", "1",
+                 "--out", str(out)]) == 0
+    suite.write_text(SUITE.format(case=case, options="{ theta = 2.0 }"))
+    assert main(["check", "--baseline", str(baseline), "--quiet", "--jobs", "1",
+                 "--out", str(out)]) == 1
+    assert "REGRESSION" in capsys.readouterr().out
+
+
+def test_update_into_a_missing_folder_exits_2_before_running(tmp_path, capsys):
+    target = tmp_path / "no_such_dir" / "baseline.toml"
+    assert main(["check", "--baseline", str(target), "--update", "--quiet"]) == 2
+    assert "no_such_dir" in capsys.readouterr().err
 
 
 def test_verdicts_are_direction_aware():
