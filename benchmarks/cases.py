@@ -6,7 +6,7 @@ A case file ``NAME.toml`` (the file stem is the case name) holds::
     horizon = 20.0                 # s
     dt = 0.001                     # s
     x0 = [0.0, 0.05, 0.0, 0.0, 0.0, 0.0]
-    initial_mass_estimate = 5.0    # rhô(0) given to every estimator, kg
+    initial_mass_estimate = 5.0    # rhô(0) given to every estimator, kg, in [mass_min, mass_max]
     [mass]        initial = 6.0, steps = [[t, M], ...]
     [disturbance] amplitude, frequency, phase = [3 floats each]
     [sensor]      noise_power (float or 3), output_delay (s), dropout_rate, missing_samples
@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -140,7 +140,17 @@ class Case:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain description of the case for manifests and reports."""
+        """Plain description of the case for manifests and reports (§7).
+
+        Holds everything that decides a run of the case, so that a manifest can rebuild it:
+        the plant options, the reference profile (all fields of :class:`plant.Reference`,
+        §3), the missing samples and the robot parameters (:meth:`RobotParams.to_dict`, §1).
+
+        Returns
+        -------
+        dict
+            JSON-serialisable (numbers, strings, lists and dicts only).
+        """
         return {
             "name": self.name, "description": self.description, "horizon": self.horizon,
             "dt": self.dt, "x0": list(self.x0),
@@ -151,6 +161,9 @@ class Case:
                             "phase": list(self.disturbance.phase)},
             "noise_power": list(self.noise_power), "output_delay": self.output_delay,
             "input_delay": self.input_delay, "dropout_rate": self.dropout_rate,
+            "missing_samples": [int(k) for k in self.missing_samples],
+            "reference": {k: float(v) for k, v in asdict(self.reference).items()},
+            "params": self.params.to_dict(),
         }
 
 
@@ -207,9 +220,14 @@ def case_from_dict(data: dict[str, Any], name: str, where: str = "<dict>") -> Ca
     # the plant validates the rest (delays in whole samples, masses above m_l, ...)
     try:
         case.simulator()
-        case.params.check_mass(case.initial_mass_estimate, "initial_mass_estimate")
     except ValueError as exc:
         raise CaseError(f"{where}: {exc}") from None
+    # rhô(0) must be admissible (§1, §5.1): the observers clip and project into this range
+    lo, hi = float(case.params.mass_min), float(case.params.mass_max)
+    if not lo <= case.initial_mass_estimate <= hi:
+        value = top.get("initial_mass_estimate", case.initial_mass_estimate)
+        raise CaseError(f"{where}: key 'initial_mass_estimate' must be in the admissible range "
+                        f"[{lo:g}, {hi:g}] kg, got {value!r}")
     if abs(case.n_steps * case.dt - case.horizon) > 1e-9 * case.horizon:
         raise CaseError(f"{where}: key 'horizon' must be a whole number of dt = {case.dt}, "
                         f"got {case.horizon!r}")

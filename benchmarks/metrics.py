@@ -35,11 +35,29 @@ def _max_abs(v: np.ndarray) -> float:
 
 def settling_time(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray,
                   band: float = SETTLE_BAND) -> float:
-    """Last time the estimate leaves the ``± band`` relative band around the truth (§8).
+    """Settling time of the mass estimate in the ``± band`` relative band around the truth (§8).
 
-    0 if it never leaves it; ``inf`` if it is outside the band at the end (never settled).
+    §8 words it as "the last time the estimate leaves the band"; what is returned is the time
+    at which it enters the band for good: ``t`` of the sample after the last sample outside
+    the band. A non-finite (NaN) estimate counts as outside the band.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Sample times (s).
+    estimate, truth : ndarray, shape (n,)
+        Estimated and true mass (kg) at ``t``.
+    band : float
+        Relative half-width of the band (:data:`SETTLE_BAND`, 2 %).
+
+    Returns
+    -------
+    float
+        ``t[k + 1]`` for the last sample ``k`` outside the band; 0 if no sample is outside
+        (it never leaves the band); ``inf`` if the last sample is outside (never settled).
     """
-    outside = np.abs(estimate - truth) > band * np.abs(truth)
+    # written so that NaN (a comparison that is False) lands outside the band
+    outside = ~(np.abs(estimate - truth) <= band * np.abs(truth))
     if not outside.any():
         return 0.0
     if outside[-1]:

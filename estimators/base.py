@@ -137,7 +137,30 @@ class Estimator(ABC):
         return float(p.mass_min), float(p.mass_max)
 
     def _option_float(self, key: str, minimum: float | None = None, strict: bool = True) -> float:
+        """Return the option ``key`` as a finite float, checked against ``minimum`` (§5).
+
+        Parameters
+        ----------
+        key : str
+            The option name.
+        minimum : float, optional
+            Lower bound: the value must be ``> minimum`` (``strict``) or ``>= minimum``.
+        strict : bool
+            Whether the bound is strict.
+
+        Raises
+        ------
+        ValueError
+            Naming the option, the estimator and the value, if the value is a boolean (a TOML
+            ``true`` is not a number here, although Python's ``float(True)`` is 1.0), not a
+            number, not finite, or out of bounds.
+        """
         value = self.options[key]
+        if isinstance(value, (bool, np.bool_)):
+            raise ValueError(
+                f"option {key!r} of estimator {self.name!r} must be a number, "
+                f"got the boolean {value!r}"
+            )
         try:
             value = float(value)
         except (TypeError, ValueError):

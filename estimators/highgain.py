@@ -33,7 +33,6 @@ def initial_mass(est: Estimator) -> float:
     mass0 = est.options.get("mass0")
     if mass0 is None:
         return float(est.setup.initial_mass)
-    est.options["mass0"] = mass0
     value = est._option_float("mass0", 0.0)
     lo, hi = est.mass_bounds
     if not lo <= value <= hi:

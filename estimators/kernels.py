@@ -28,7 +28,42 @@ def _clip(v, lo, hi):
 
 @jit
 def ahgo_rhs(z, y, u, cfg, p, inject):
-    """Right-hand side of the adaptive high-gain observer, written out as in §5.1."""
+    """Right-hand side of the adaptive high-gain observer, written out as in model.md §5.1.
+
+    ``X̂1' = X̂2 + θ (K1 e + Λ1 (Λ1·e)/S)``, ``X̂2' = F + G u + θ² (K2 e + Λ2 (Λ1·e)/S)``,
+    ``Λ1' = θ (Λ2 - K1 Λ1)``, ``Λ2' = -θ K2 Λ1 + (1/θ) d(F + G u)/drho``,
+    ``S' = -θ μ S + θ |Λ1|²``, ``rhô' = θ (Λ1·e)/S`` with ``e = y - X̂1``; F, G and their
+    mass derivatives at the saturated arguments of the prolongation ``phi_s`` (pitch to
+    ``± psi_sat``, velocities to ``± vel_sat``, rhô clipped to ``[mass_min, mass_max]``).
+
+    Parameters
+    ----------
+    z : ndarray, shape (14,)
+        ``[X̂ (6), Λ1 (3), Λ2 (3), S, rhô]``.
+    y : ndarray, shape (3,)
+        The measurement held over the step.
+    u : ndarray, shape (2,)
+        The input ``[tau_psi, tau_delta]`` held over the step.
+    cfg : ndarray, shape (8,)
+        ``[theta, mu, K1, K2, psi_sat, vel_sat, mass_min, mass_max]``.
+    p : ndarray, shape (10,)
+        :meth:`plant.params.RobotParams.as_array`.
+    inject : bool
+        False for a missing sample: ``e = 0``, prediction only.
+
+    Returns
+    -------
+    ndarray, shape (14,)
+        ``z'``.
+
+    Notes
+    -----
+    At the mass bounds only ``rhô'`` is projected (set to 0 when it points out of the
+    admissible range), as §5.1 prescribes. The state injection keeps its full
+    ``Λ S⁻¹ Λᵀ Cᵀ`` term there, and ``Λ``, ``S`` evolve as usual: the projection stops the
+    estimate, not the observer. Only the division by ``S`` is guarded (:data:`S_GUARD`);
+    ``S`` itself is never floored (§5.1 trap).
+    """
     theta, mu, K1, K2 = cfg[0], cfg[1], cfg[2], cfg[3]
     psi_sat, vel_sat, m_lo, m_hi = cfg[4], cfg[5], cfg[6], cfg[7]
     rho = z[13]
@@ -87,9 +122,12 @@ def ahgo_step(z, y, u, cfg, p, dt, inject):
 
 @jit
 def hgo_rates(x0, x1, x2, x3, x4, x5, y, u, rho, cfg, p, inject):
-    """:func:`hgo_rhs` at the state ``(x0, ..., x5)`` as a tuple of six floats (no array).
+    """Right-hand side of the standard high-gain observer, mass fixed at ``rho`` (§5.2).
 
-    Same operations in the same order as :func:`hgo_rhs`, so the results are bitwise equal.
+    ``X̂' = A X̂ + phi_s(u, X̂, rho) + θ Δθ⁻¹ K (y - C X̂)`` written out at the state
+    ``(x0, ..., x5)`` and returned as a tuple of six floats (no array): ``X̂1' = X̂2 + θ K1 e``,
+    ``X̂2' = θ² K2 e + F + G u`` with ``e = y - X̂1`` (``e = 0`` when ``inject`` is False) and
+    F, G at the saturated arguments of the prolongation.
     """
     theta, K1, K2 = cfg[0], cfg[2], cfg[3]
     psi_sat, vel_sat = cfg[4], cfg[5]
@@ -108,34 +146,12 @@ def hgo_rates(x0, x1, x2, x3, x4, x5, y, u, rho, cfg, p, inject):
 
 
 @jit
-def hgo_rhs(x, y, u, rho, cfg, p, inject):
-    """Right-hand side of the standard high-gain observer with the mass fixed (§5.2)."""
-    theta, K1, K2 = cfg[0], cfg[2], cfg[3]
-    psi_sat, vel_sat = cfg[4], cfg[5]
-    psi = _clip(x[1], -psi_sat, psi_sat)
-    v0 = _clip(x[3], -vel_sat, vel_sat)
-    v1 = _clip(x[4], -vel_sat, vel_sat)
-    v2 = _clip(x[5], -vel_sat, vel_sat)
-    f1, f2, f3, g11, g21, g32 = fg(psi, v0, v1, v2, rho, p)
-    out = np.empty(6)
-    th2 = theta * theta
-    for i in range(3):
-        e = y[i] - x[i] if inject else 0.0
-        out[i] = x[3 + i] + theta * K1 * e
-        out[3 + i] = th2 * K2 * e
-    out[3] += f1 + g11 * u[0]
-    out[4] += f2 + g21 * u[0]
-    out[5] += f3 + g32 * u[1]
-    return out
-
-
-@jit
 def hgo_step(x, y, u, rho, cfg, p, dt, inject):
     """One RK4 step of the HGO over ``dt`` with ``y`` and ``u`` held.
 
-    Written out on scalars with :func:`hgo_rates` (no temporary arrays); bitwise the same as
-    ``k1 = hgo_rhs(x)``, ``k2 = hgo_rhs(x + 0.5 dt k1)``, ``k3 = hgo_rhs(x + 0.5 dt k2)``,
-    ``k4 = hgo_rhs(x + dt k3)``, ``x + (dt/6)(k1 + 2 k2 + 2 k3 + k4)`` on arrays.
+    Written out on scalars with :func:`hgo_rates` (no temporary arrays): classical RK4,
+    ``k1 = f(x)``, ``k2 = f(x + 0.5 dt k1)``, ``k3 = f(x + 0.5 dt k2)``, ``k4 = f(x + dt k3)``,
+    ``x + (dt/6)(k1 + 2 k2 + 2 k3 + k4)`` with ``f`` = :func:`hgo_rates`.
     """
     h = 0.5 * dt
     x0, x1, x2, x3, x4, x5 = x[0], x[1], x[2], x[3], x[4], x[5]

@@ -92,13 +92,23 @@ def linearize_upright(mass: float, params: RobotParams) -> UprightLinearization:
     """Linearise the (x, psi) dynamics at ``q = q' = 0`` (§4).
 
     ``a1 = df1/dpsi = -b² g / Den0``, ``a2 = df2/dpsi = I1 b g / Den0``, ``g1 = g11``,
-    ``g2 = g21`` with ``Den0 = I1 I2 - b²``.
+    ``g2 = g21`` with ``Den0 = I1 I2 - b²`` and ``I1``, ``b``, ``I2`` of §2 from
+    :func:`plant.kernels.inertias`.
+
+    Parameters
+    ----------
+    mass : float
+        Body mass ``M`` (kg), must exceed ``m_l``.
+    params : RobotParams
+        Known parameters (§1).
+
+    Returns
+    -------
+    UprightLinearization
+        ``a1``, ``a2``, ``g1``, ``g2`` and ``A`` (4, 4), ``B`` (4, 1) on ``[x, psi, x', psi']``.
     """
     mass = params.check_mass(mass)
-    m_u = mass - params.m_l
-    I1 = mass + 2 * params.m_w + 2 * params.J_w / params.R**2
-    b = m_u * params.l
-    I2 = params.J_l + m_u * params.l**2
+    _, _, I1, b, I2, _, _ = kernels.inertias(0.0, mass, params.as_array())
     den0 = I1 * I2 - b * b
     a1 = -b * b * params.g / den0
     a2 = I1 * b * params.g / den0

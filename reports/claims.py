@@ -26,7 +26,9 @@ PSI_MAX_MAX = 0.1        # rad      (C1, C4)
 VEL_REL_MAX = 0.10       # -        (C2) velocity error RMS / true velocity RMS
 MASS_ERR_C3 = 1.0        # %        (C3)
 DELAY_TRACK_REL = 0.20   # -        (C5) |x RMS(delay) / x RMS(nominal) - 1|
-MASS_ERR_C5 = 5.0        # %        (C5)
+#: C5 "barely changes rhô" uses the C3 convergence criterion: with a looser bound (5 % once)
+#: the claim held while delay_10ms raised the final mass error from 0.07 % to 4.6 %.
+MASS_ERR_C5 = MASS_ERR_C3  # %     (C5)
 MASS_ERR_C6 = 2.0        # %        (C6) above this (or status not ok) joint estimation failed
 
 #: ``(case, estimator, mode, seed) -> series`` (arrays of a ``series/*.npz``) or ``None``.
@@ -229,12 +231,13 @@ def claim_c5(df: pd.DataFrame, estimator: str = "ahgo",
     """C5: small delays barely change tracking and rhô (§9).
 
     Closed loop, for each delay case: every seed ok, the mean ``track_x_rms`` within 20 % of
-    the one on ``reference`` and the worst ``mass_final_err_pct < 5 %``.
+    the one on ``reference`` and the worst ``mass_final_err_pct`` below the C3 criterion
+    (:data:`MASS_ERR_C5` = :data:`MASS_ERR_C3` = 1 %): rhô must still converge to M.
     """
     statement = "small delays barely change tracking and rhô"
     definition = (f"{estimator} closed loop on {', '.join(delays)}: track_x_rms within "
                   f"{DELAY_TRACK_REL:.0%} of {reference}'s, mass_final_err_pct < "
-                  f"{MASS_ERR_C5:g} %")
+                  f"{MASS_ERR_C5:g} % (the C3 criterion)")
     keys = [(reference, estimator, "closed"), *((d, estimator, "closed") for d in delays)]
     found, missing = _need(df, keys)
     parts, ok = [], True

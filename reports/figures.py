@@ -14,6 +14,7 @@ data and the matplotlib version.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +27,8 @@ from matplotlib.figure import Figure
 
 from benchmarks.batch import series_path
 from plant import RobotParams
+from plant._jit import jit
+from plant.kernels import inertias
 
 Series = Mapping[str, np.ndarray]
 DPI = 100
@@ -94,19 +97,44 @@ def derived_estimates(x_hat: np.ndarray, mass_hat: np.ndarray, x: np.ndarray, ma
                       params: RobotParams) -> dict[str, np.ndarray]:
     """Paper Fig. 10 (§5.1): ``L = (M - m_l) l / M`` and ``I3(psi, M)`` of §2, estimated and true.
 
+    ``I3`` comes from the model's own :func:`plant.kernels.inertias`, so the figure cannot
+    drift from §2.
+
+    Parameters
+    ----------
+    x_hat, x : ndarray, shape (n, 6)
+        Estimated and true states.
+    mass_hat, mass : ndarray, shape (n,)
+        Estimated and true body masses (kg).
+    params : RobotParams
+        Known parameters (§1).
+
     Returns
     -------
     dict
         ``L_hat``, ``L`` (m) and ``I3_hat``, ``I3`` (kg m²).
     """
     p = params
+    pa = params.as_array()
 
     def i3(psi: np.ndarray, m: np.ndarray) -> np.ndarray:
-        return (p.K_l + (m - p.m_l) * p.l**2 * np.sin(psi) ** 2 + 2 * p.K_w
-                + (p.m_w + p.J_w / p.R**2) * p.D**2 / 2)
+        return _yaw_inertia(np.ascontiguousarray(psi, dtype=np.float64),
+                            np.ascontiguousarray(m, dtype=np.float64), pa)
 
     return {"L_hat": (mass_hat - p.m_l) * p.l / mass_hat, "L": (mass - p.m_l) * p.l / mass,
             "I3_hat": i3(x_hat[:, 1], mass_hat), "I3": i3(x[:, 1], mass)}
+
+
+@jit
+def _yaw_inertia(psi, mass, p):
+    """``I3(psi_k, M_k)`` of §2 per sample, by :func:`plant.kernels.inertias`; NaN if not finite."""
+    out = np.empty(psi.shape[0])
+    for k in range(psi.shape[0]):
+        if math.isfinite(psi[k]) and math.isfinite(mass[k]):
+            out[k] = inertias(psi[k], mass[k], p)[5]
+        else:
+            out[k] = np.nan
+    return out
 
 
 def new_figure(nrows: int = 1, height: float = 3.2, width: float = 7.0) -> tuple[Figure, list]:

@@ -1,8 +1,12 @@
 """Case files of §7: the built-in ones load, bad ones name the file, the key and the value."""
 
+import dataclasses
+import json
+
 import pytest
 
 from benchmarks.cases import CaseError, case_names, get_case, load_case
+from plant import Reference, RobotParams
 
 GOOD = """
 horizon = 2.0
@@ -47,6 +51,8 @@ def test_a_user_case_file_loads(tmp_path):
         ("[reference]\nfilter_tau = 0.0", "filter_tau", "0.0"),
         ("x0 = [0, 0.05, 0]", "x0", r"\[0, 0.05, 0\]"),
         ("initial_mass_estimate = 2.0", "initial_mass_estimate", "2.0"),
+        ("initial_mass_estimate = 4.2", r"initial_mass_estimate.*\[4.5, 30\]", "4.2"),
+        ("initial_mass_estimate = 31.0", r"initial_mass_estimate.*\[4.5, 30\]", "31.0"),
         ("sensor = 3", "sensor", "3"),
     ],
 )
@@ -55,6 +61,27 @@ def test_bad_case_names_file_key_and_value(tmp_path, text, key, value):
     path.write_text(text + "\n")
     with pytest.raises(CaseError, match=rf"bad\.toml.*{key}.*{value}"):
         load_case(path)
+
+
+def test_admissible_bounds_are_accepted(tmp_path):
+    for value in (4.5, 30.0):
+        path = tmp_path / "edge.toml"
+        path.write_text(f"initial_mass_estimate = {value}\n")
+        assert load_case(path).initial_mass_estimate == value
+
+
+def test_to_dict_holds_what_rebuilds_the_case(tmp_path):
+    path = tmp_path / "custom.toml"
+    path.write_text("[sensor]\nmissing_samples = [3, 7]\n"
+                    "[reference]\nspeed = 0.3\nyaw_step = -0.2\nfilter_tau = 0.5\n")
+    case = load_case(path)
+    d = json.loads(json.dumps(case.to_dict()))  # plain JSON, as in a manifest
+    assert Reference(**d["reference"]) == case.reference
+    assert d["reference"]["speed"] == 0.3 and d["reference"]["filter_tau"] == 0.5
+    assert set(d["reference"]) == {f.name for f in dataclasses.fields(Reference)}
+    assert tuple(d["missing_samples"]) == case.missing_samples == (3, 7)
+    assert RobotParams(**d["params"]) == case.params
+    assert d["params"]["mass_min"] == case.params.mass_min
 
 
 def test_unknown_case_and_broken_toml(tmp_path):

@@ -5,7 +5,7 @@ import pytest
 
 from benchmarks.cases import get_case
 from benchmarks.metrics import compute_metrics
-from benchmarks.runner import EstimatorSpec, simulate
+from benchmarks.runner import PSI_DIVERGED, EstimatorSpec, simulate
 
 
 def _run(case, label="ahgo", name="ahgo", seed=0, gains="lqr", **options):
@@ -103,8 +103,23 @@ def test_shadow_estimator_error_leaves_the_others_running(monkeypatch):
     assert res["ahgo"].status == "ok" and res["ahgo"].t_end == pytest.approx(20.0)
 
 
-def test_diverging_run_reports_time_and_has_finite_metrics():
+def test_diverging_run_reports_time_and_metrics_of_the_truncated_series():
+    """§8: the run stops at the first sample with |psi| > 1 rad; metrics cover what ran."""
     res, m = _run("mass_step", "hgo", "hgo")
-    assert res.status == "diverged"
-    assert 10.0 < res.t_end < 25.0
-    assert np.isfinite(m["track_x_rms"])
+    s = res.series
+    assert res.status == "diverged" and "psi" in res.message
+    assert 10.0 < res.t_end < 25.0  # after the mass step, before the horizon
+    # the last recorded sample is the diverged one, and only that one
+    assert abs(s["x"][-1, 1]) > PSI_DIVERGED
+    assert np.all(np.abs(s["x"][:-1, 1]) <= PSI_DIVERGED)
+    n = int(round(res.t_end / 1e-3)) + 1
+    for key in ("t", "x", "x_hat", "mass", "mass_hat", "u", "y", "q_r", "qd_r", "qdd_r"):
+        assert len(s[key]) == n, key
+    assert s["t"][-1] == pytest.approx(res.t_end)
+    assert len(res.update_s) == n - 1
+    # metrics over the truncated series, not the planned horizon
+    e_x = s["x"][:, 0] - s["q_r"][:, 0]
+    assert m["track_x_rms"] == pytest.approx(np.sqrt(np.mean(e_x**2)), rel=1e-12)
+    assert m["psi_max"] == pytest.approx(abs(s["x"][-1, 1]), rel=1e-12)
+    assert m["mass_final_err_kg"] == pytest.approx(3.0)  # the HGO keeps 5 kg, M(T) = 8 kg
+    assert m["mass_settle_s"] == np.inf

@@ -57,13 +57,19 @@ def test_nan_sample_is_counted_and_does_not_poison_the_estimate(name):
 
 @pytest.mark.parametrize("name", estimators.names())
 def test_reset_really_resets(name):
+    """A reset forgets the state, the mass and the NaN count of the previous run (§5)."""
     est = _make(name)
-    first = _drive(est)
-    second = _drive(est, nan_at=())  # the same estimator, reset and driven again
-    assert est.nan_samples == 0
+    first = _drive(est, nan_at=(10,))
+    assert est.nan_samples == 1
+    second = _drive(est, nan_at=(10,))  # the same estimator, reset and driven again
+    assert est.nan_samples == 1  # not 2: the counter was zeroed by the reset
     np.testing.assert_array_equal(np.array([e.state for e in first]),
                                   np.array([e.state for e in second]))
     assert [e.mass for e in first] == [e.mass for e in second]
+    fresh = _drive(_make(name), nan_at=(10,))  # and both equal a never-used estimator's
+    np.testing.assert_array_equal(np.array([e.state for e in first]),
+                                  np.array([e.state for e in fresh]))
+    assert [e.mass for e in first] == [e.mass for e in fresh]
 
 
 @pytest.mark.parametrize("name", [n for n in estimators.names() if n != "oracle"])
@@ -77,3 +83,13 @@ def test_measurements_move_the_estimate(name):
         ea = a.update((k + 1) * 1e-3, Y0, u)
         eb = b.update((k + 1) * 1e-3, Y0 + np.array([0.01, 0.0, 0.0]), u)
     assert eb.state[0] - ea.state[0] > 1e-3
+
+
+@pytest.mark.parametrize(
+    ("name", "option"),
+    [(n, o) for n in estimators.names() for o in estimators.get(n).OPTIONS],
+)
+def test_boolean_option_is_rejected_naming_it(name, option):
+    """``theta = true`` in a suite file is not 1.0: every numeric option refuses booleans."""
+    with pytest.raises(ValueError, match=rf"{option!r}.*True"):
+        _make(name, **{option: True}).reset(Y0)

@@ -81,9 +81,20 @@ def test_power_balance_integrated_under_constant_input(params):
 
 @pytest.mark.parametrize("mass", [4.6, 6.0, 30.0])
 def test_rest_is_equilibrium(params, mass):
+    """F(0, 0, M) = 0, and G at upright is the §2 closed form with s = 0, c = 1."""
     F, G = dynamics(np.zeros(3), np.zeros(3), mass, params)
     assert np.array_equal(F, np.zeros(3))
-    assert G.shape == (3, 2) and G[0, 1] == 0 and G[1, 1] == 0 and G[2, 0] == 0
+    p = params
+    m_u = mass - p.m_l
+    I1 = mass + 2 * p.m_w + 2 * p.J_w / p.R**2
+    b = m_u * p.l
+    I2 = p.J_l + m_u * p.l**2
+    I3 = p.K_l + 2 * p.K_w + (p.m_w + p.J_w / p.R**2) * p.D**2 / 2
+    den0 = I1 * I2 - b**2
+    expected = np.array([[(I2 / p.R + b) / den0, 0.0],
+                         [-(I1 + b / p.R) / den0, 0.0],
+                         [0.0, p.D / (2 * p.R * I3)]])
+    np.testing.assert_allclose(G, expected, rtol=1e-13, atol=0)
 
 
 @pytest.mark.parametrize("mass", np.linspace(4.5, 12.0, 16))

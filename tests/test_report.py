@@ -14,6 +14,8 @@ from plant import RobotParams
 from reports.claims import (
     FAILS,
     HOLDS,
+    MASS_ERR_C3,
+    MASS_ERR_C5,
     NOT_MEASURED,
     claim_c1,
     claim_c2,
@@ -186,17 +188,23 @@ def test_c4():
     assert claim_c4(no_theta20).verdict == NOT_MEASURED
 
 
-def _c5_rows(x10, err10=1.0):
+def _c5_rows(x10, err10=0.3):
     return frame(row("nominal", "ahgo", "closed", track_x_rms=0.064),
-                 row("delay_5ms", "ahgo", "closed", track_x_rms=0.066, mass_final_err_pct=1.0),
+                 row("delay_5ms", "ahgo", "closed", track_x_rms=0.066, mass_final_err_pct=0.2),
                  row("delay_10ms", "ahgo", "closed", track_x_rms=x10,
                      mass_final_err_pct=err10))
 
 
 def test_c5():
-    assert claim_c5(_c5_rows(0.07)).verdict == HOLDS
+    assert MASS_ERR_C5 == MASS_ERR_C3 == 1.0  # "barely changes rhô": rhô still converges (C3)
+    held = claim_c5(_c5_rows(0.07))
+    assert held.verdict == HOLDS
+    assert "mass_final_err_pct < 1 % (the C3 criterion)" in held.definition
     assert claim_c5(_c5_rows(0.09)).verdict == FAILS
     assert claim_c5(_c5_rows(0.065, err10=8.0)).verdict == FAILS
+    # the measured delay_10ms case: tracking within 20 % but rhô off by 4.6 %: it does not hold
+    assert claim_c5(_c5_rows(0.065, err10=4.6)).verdict == FAILS
+    assert claim_c5(_c5_rows(0.065, err10=0.99)).verdict == HOLDS
     partial = _c5_rows(0.07)
     result = claim_c5(partial[partial["case"] != "delay_10ms"])
     assert result.verdict == NOT_MEASURED and "delay_5ms: track_x_rms" in result.measured

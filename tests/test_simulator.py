@@ -1,5 +1,7 @@
 """The common plant interface: timing, delays, sensor noise, dropout, validation (§5, §7)."""
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -66,6 +68,31 @@ def test_dropout_rate_is_seeded_and_about_right(params):
     ys = np.array([sim.reset(seed=5)] + [sim.step([0.0, 0.0]) for _ in range(9999)])
     frac = np.isnan(ys[:, 0]).mean()
     assert 0.18 < frac < 0.22
+
+
+def test_deepcopy_mid_run_continues_identically_and_independently(params):
+    """A deep copy (``__getstate__``/``__setstate__``) has its own buffer and random streams."""
+    sim = Simulator(params, noise_power=1e-8, dropout_rate=0.1, input_delay=3e-3,
+                    output_delay=2e-3, mass=MassSchedule(6.0, ((0.9, 7.0),)),
+                    disturbance=Disturbance(amplitude=(0.1, 0.1, 0.05),
+                                            frequency=(1.0, 1.0, 2.0), phase=(0.0, 1.5, 0.0)))
+    sim.reset(seed=4)
+    rng = np.random.default_rng(0)
+    inputs = rng.normal(0.0, 0.5, (2400, 2))
+    for u in inputs[:700]:
+        sim.step(u)
+    twin = copy.deepcopy(sim)
+    assert twin.k == sim.k == 700
+    ya, yb, xa, xb = [], [], [], []
+    for u in inputs[700:]:  # interleaved, across the 1024-sample block of random numbers
+        ya.append(sim.step(u))
+        yb.append(twin.step(u))
+        xa.append(sim.state)
+        xb.append(twin.state)
+    np.testing.assert_array_equal(np.array(ya), np.array(yb))  # NaN (dropout) where equal
+    np.testing.assert_array_equal(np.array(xa), np.array(xb))
+    assert np.isnan(np.array(ya)).any() and sim.mass == twin.mass == 7.0
+    np.testing.assert_array_equal(sim.applied_input, twin.applied_input)
 
 
 def test_mass_schedule_steps_at_the_given_time(params):

@@ -1,0 +1,153 @@
+"""The §4 tracking controller: LQR gains mapped into the G⁺ law, saturation, gain cache."""
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from benchmarks.controller import TrackingController, control_law, isotropic_gains, lqr_gains
+from plant import RobotParams, linearize_upright
+from plant.kernels import plant_rhs
+
+PARAMS = RobotParams()
+P = PARAMS.as_array()
+NO_DIST = np.zeros((3, 3))
+ZERO3 = np.zeros(3)
+#: z = [x, psi, x', psi'] inside X = [x, psi, delta, x', psi', delta']
+XPSI = [0, 1, 3, 4]
+
+
+def _rhs(X, u, mass):
+    return plant_rhs(np.asarray(X, float), np.asarray(u, float), mass, P, NO_DIST, 0.0)
+
+
+def _upright_a4_b4(mass, h=1e-6):
+    """``A4``, ``b4`` of §4 by central differences of the §2 model at rest (no controller)."""
+    A = np.zeros((6, 6))
+    for j in range(6):
+        d = np.zeros(6)
+        d[j] = h
+        A[:, j] = (_rhs(d, [0, 0], mass) - _rhs(-d, [0, 0], mass)) / (2 * h)
+    b = (_rhs(np.zeros(6), [h, 0], mass) - _rhs(np.zeros(6), [-h, 0], mass)) / (2 * h)
+    return A[np.ix_(XPSI, XPSI)], b[XPSI].reshape(4, 1)
+
+
+def _closed_loop_jacobian(controller, mass, h=1e-6):
+    """Jacobian at rest of ``X' = f(X, u(X))`` with ``u`` from the controller on the oracle."""
+
+    def f(X):
+        u = controller(X, mass, ZERO3, ZERO3, ZERO3)
+        return _rhs(X, u, mass)
+
+    J = np.zeros((6, 6))
+    for j in range(6):
+        d = np.zeros(6)
+        d[j] = h
+        J[:, j] = (f(d) - f(-d)) / (2 * h)
+    return J
+
+
+def _sorted(ev):
+    # by real part (rounded: a conjugate pair's real parts may differ by rounding), then imag
+    return ev[np.lexsort((ev.imag, np.round(ev.real, 6)))]
+
+
+@pytest.mark.parametrize("mass", [5.0, 6.0, 8.0, 12.5])
+def test_lqr_gains_in_the_gplus_law_place_the_lqr_poles(mass):
+    """Mapped into the G⁺ law, the gains give the (x, psi) closed loop eig(A4 - b4 k)."""
+    A4, b4 = _upright_a4_b4(mass)
+    Q, R = np.diag([10.0, 50.0, 1.0, 1.0]), np.array([[0.1]])
+    Pr = scipy.linalg.solve_continuous_are(A4, b4, Q, R)
+    k = np.linalg.solve(R, b4.T @ Pr)
+    expected = np.linalg.eigvals(A4 - b4 @ k)
+    assert np.all(expected.real < 0)
+
+    ctrl = TrackingController(PARAMS, "lqr")
+    J = _closed_loop_jacobian(ctrl, mass)
+    got = np.linalg.eigvals(J[np.ix_(XPSI, XPSI)])
+    np.testing.assert_allclose(_sorted(got), _sorted(expected), rtol=1e-5)
+    # (x, psi) and yaw decouple at rest; yaw gets Kp = 16, Kd = 8 (double pole at -4)
+    assert np.max(np.abs(J[np.ix_(XPSI, [2, 5])])) < 1e-6
+    np.testing.assert_allclose(J[5, [2, 5]], [-16.0, -8.0], rtol=1e-6)
+
+
+@pytest.mark.parametrize("mass", [5.0, 6.0, 9.0])
+@pytest.mark.parametrize("lam", [2.0, 5.0, 20.0])
+def test_isotropic_gains_leave_one_unstable_pole_whatever_lambda(lam, mass):
+    """The §4 finding, on the linearisation: one real unstable pole, independent of λ.
+
+    Along ``n ⊥ g = [g1, g2]`` the G⁺ law applies no torque, so with the actuated direction
+    held, ``n·q'' = n·[a1, a2] psi`` gives the pole ``sqrt(g1 (g1 a2 - g2 a1) / |g|²)``
+    (1.39 rad/s at 6 kg; model.md §4 says "about +1", see docs/findings.md).
+    """
+    ctrl = TrackingController(PARAMS, "isotropic", lam=lam)
+    ev = np.linalg.eigvals(_closed_loop_jacobian(ctrl, mass))
+    unstable = ev[ev.real > 1e-6]
+    assert len(unstable) == 1 and abs(unstable[0].imag) < 1e-9
+    lin = linearize_upright(mass, PARAMS)
+    g1, g2, a1, a2 = lin.g1, lin.g2, lin.a1, lin.a2
+    expected = np.sqrt(g1 * (g1 * a2 - g2 * a1) / (g1 * g1 + g2 * g2))
+    assert unstable[0].real == pytest.approx(expected, rel=1e-5)
+
+
+def test_isotropic_gains_are_lambda_squared_and_two_lambda():
+    kp, kd = isotropic_gains(3.0)
+    np.testing.assert_array_equal(kp, np.full(3, 9.0))
+    np.testing.assert_array_equal(kd, np.full(3, 6.0))
+    ctrl = TrackingController(PARAMS, "isotropic", lam=3.0)
+    for mass in (5.0, 6.0, 20.0):
+        gkp, gkd = ctrl.gains_at(mass)
+        np.testing.assert_array_equal(gkp, np.full(3, 9.0))
+        np.testing.assert_array_equal(gkd, np.full(3, 6.0))
+
+
+@pytest.mark.parametrize("limit", [50.0, 7.0])
+def test_torques_are_saturated_at_the_limit(limit):
+    ctrl = TrackingController(PARAMS, "lqr", torque_limit=limit)
+    far = np.array([-10.0, 0.5, -30.0, 0.0, 0.0, 0.0])  # far behind, leaning, yaw off
+    u = ctrl(far, 6.0, ZERO3, ZERO3, ZERO3)
+    assert np.all(np.abs(u) == limit)
+    u_neg = ctrl(-far, 6.0, ZERO3, ZERO3, ZERO3)
+    np.testing.assert_array_equal(u_neg, -u)
+    small = ctrl(np.array([1e-4, 1e-4, 1e-4, 0.0, 0.0, 0.0]), 6.0, ZERO3, ZERO3, ZERO3)
+    assert np.all(np.abs(small) < limit) and np.all(small != 0)
+
+
+def test_default_torque_limit_is_50_nm():
+    assert TrackingController(PARAMS).torque_limit == 50.0
+
+
+def test_lqr_gains_are_cached_on_the_mass_grid():
+    ctrl = TrackingController(PARAMS, "lqr")
+    assert ctrl.mass_grid == 0.05
+    a, b = ctrl.gains_at(6.01), ctrl.gains_at(6.02)  # both in the 6.00 cell
+    assert a is b
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+    grid = lqr_gains(6.0, PARAMS)
+    np.testing.assert_allclose(a[0], grid[0], rtol=1e-9)
+    np.testing.assert_allclose(a[1], grid[1], rtol=1e-9)
+    c = ctrl.gains_at(6.03)  # the 6.05 cell
+    assert not np.allclose(c[0], a[0], rtol=1e-6)
+    np.testing.assert_allclose(c[0], lqr_gains(6.05, PARAMS)[0], rtol=1e-9)
+
+
+def test_call_uses_the_cached_gains_and_the_clipped_mass():
+    """The packed fast path of ``__call__`` is the §4 law with :meth:`gains_at`."""
+    ctrl = TrackingController(PARAMS, "lqr")
+    X = np.array([0.1, 0.03, 0.2, 0.4, -0.2, 0.1])
+    q_r, qd_r, qdd_r = np.array([0.2, 0.0, 0.3]), np.array([0.5, 0.0, 0.1]), np.full(3, 0.05)
+    for mass in (6.0, 6.01, 6.03, 6.0, 2.0, 45.0, 11.111):
+        kp, kd = ctrl.gains_at(mass)
+        expected = control_law(X, ctrl.clip_mass(mass), q_r, qd_r, qdd_r, kp, kd, P, 50.0)
+        np.testing.assert_array_equal(ctrl(X, mass, q_r, qd_r, qdd_r), expected)
+
+
+def test_unknown_gains_name_is_rejected_naming_it():
+    with pytest.raises(ValueError, match=r"unknown controller gains 'lqrr'.*isotropic"):
+        TrackingController(PARAMS, "lqrr")
+
+
+@pytest.mark.parametrize("option", ["lam", "torque_limit", "mass_grid"])
+def test_bad_controller_options_name_the_option(option):
+    with pytest.raises(ValueError, match=rf"controller {option}.*-1"):
+        TrackingController(PARAMS, "lqr", **{option: -1.0})
