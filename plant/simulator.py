@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from plant import kernels as _k
-from plant.kernels import sim_advance_mass, sim_measure, sim_step
+from plant import sim_buffer as _k
 from plant.params import RobotParams
+from plant.sim_buffer import sim_advance_mass, sim_measure, sim_step
 
 #: Initial state of every case of §7: ``[x, psi, delta, x', psi', delta']``.
 DEFAULT_X0 = (0.0, 0.05, 0.0, 0.0, 0.0, 0.0)
@@ -145,7 +145,7 @@ class Simulator:
     Notes
     -----
     A whole sample (input ring, RK4 step at the scheduled mass, output ring, noise, dropout,
-    missing samples) is one compiled call, :func:`plant.kernels.sim_step`, on one packed work
+    missing samples) is one compiled call, :func:`plant.sim_buffer.sim_step`, on one packed work
     buffer (layout in :mod:`plant.kernels`). The noise normals and the dropout uniforms are
     drawn from their seeded streams in blocks of :data:`NOISE_BLOCK` rows; a block holds
     exactly the numbers that one draw per sample would give, so a seed gives the same run as
@@ -196,7 +196,7 @@ class Simulator:
         self.reset()
 
     def _pack(self) -> None:
-        """Lay out the work buffer of :func:`plant.kernels.sim_step` (layout in its module)."""
+        """Lay out the work buffer of :func:`plant.sim_buffer.sim_step` (layout in its module)."""
         masses = [self.mass_schedule.initial] + [m for _, m in self.mass_schedule.steps]
         self._masses = np.array(masses, dtype=np.float64)
         steps = self.mass_schedule.step_samples(self.dt)

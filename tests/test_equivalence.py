@@ -23,8 +23,9 @@ HORIZON = 3.0
 SEED = 3
 RTOL = 1e-9
 #: Modules whose kernels must be plain functions on the pure path and compiled otherwise.
-KERNEL_MODULES = ("plant.kernels", "estimators.kernels", "benchmarks.controller")
-KEY_KERNELS = ("plant.kernels.fg", "plant.kernels.rk4_plant", "plant.kernels.sim_step",
+KERNEL_MODULES = ("plant.kernels", "plant.sim_buffer", "estimators.kernels", "estimators.augmented",
+                  "estimators.ukf", "benchmarks.controller")
+KEY_KERNELS = ("plant.kernels.fg", "plant.kernels.rk4_plant", "plant.sim_buffer.sim_step",
                "plant.kernels.all_finite", "estimators.kernels.ahgo_step",
                "estimators.kernels.ahgo_update", "estimators.kernels.hgo_update",
                "benchmarks.controller.control_law", "benchmarks.controller.control_step")
