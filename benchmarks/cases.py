@@ -20,13 +20,13 @@ out-of-range value raises :class:`CaseError` naming the file, the key and the va
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from benchmarks.tomlfile import read_toml
 from plant import DEFAULT_X0, Disturbance, MassSchedule, Reference, RobotParams, Simulator
 
 CASES_DIR = Path(__file__).with_name("cases")
@@ -237,12 +237,7 @@ def case_from_dict(data: dict[str, Any], name: str, where: str = "<dict>") -> Ca
 def load_case(path: str | Path) -> Case:
     """Load and validate a case file."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise CaseError(f"{path}: no such case file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise CaseError(f"{path}: not valid TOML: {exc}") from None
+    data, _ = read_toml(path, CaseError, "case")
     return case_from_dict(data, path.stem, str(path))
 
 

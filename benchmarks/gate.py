@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import math
 import sys
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,6 +32,7 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.plan import SUITES_DIR, SuiteError, load_suite
+from benchmarks.tomlfile import read_toml
 
 BASELINE = Path(__file__).with_name("baseline.toml")
 #: Gated accuracy metrics (lower is better) and their default tolerances (abs, rel).
@@ -81,12 +81,7 @@ def _suite_path(suite: str, base: Path) -> Path:
 def load_baseline(path: str | Path) -> Baseline:
     """Load and validate a baseline file."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise BaselineError(f"{path}: no such baseline file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise BaselineError(f"{path}: not valid TOML: {exc}") from None
+    data, _ = read_toml(path, BaselineError, "baseline")
     for key in data:
         if key not in ("suite", "tolerance", "run"):
             raise BaselineError(f"{path}: unknown key {key!r} (value {data[key]!r}); "

@@ -25,7 +25,6 @@ Seeds (§6): one root seed per suite; the noise stream of (case, seed) is
 from __future__ import annotations
 
 import hashlib
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,6 +33,7 @@ import estimators
 from benchmarks.cases import CaseError, get_case
 from benchmarks.controller import GAINS
 from benchmarks.runner import MODES, EstimatorSpec
+from benchmarks.tomlfile import read_toml
 
 SUITES_DIR = Path(__file__).with_name("suites")
 
@@ -206,13 +206,7 @@ def load_suite(path: str | Path) -> Plan:
     path = Path(path)
     if not path.exists() and (SUITES_DIR / f"{path}.toml").exists():
         path = SUITES_DIR / f"{path}.toml"
-    try:
-        raw = path.read_bytes()
-        data = tomllib.loads(raw.decode("utf-8"))
-    except FileNotFoundError:
-        raise SuiteError(f"{path}: no such suite file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SuiteError(f"{path}: not valid TOML: {exc}") from None
+    data, raw = read_toml(path, SuiteError, "suite")
 
     def fail(key: str, value: Any, expected: str) -> SuiteError:
         return SuiteError(f"{path}: key {key!r} must be {expected}, got {value!r}")
