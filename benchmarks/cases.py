@@ -19,78 +19,52 @@ out-of-range value raises :class:`CaseError` naming the file, the key and the va
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from benchmarks.tomlfile import read_toml
+from benchmarks.tomlfile import (
+    Table,
+    integer,
+    list_of,
+    number,
+    number_or_vector,
+    read_toml,
+    string,
+    validate,
+    vector,
+)
 from plant import DEFAULT_X0, Disturbance, MassSchedule, Reference, RobotParams, Simulator
+from plant.errors import CaseError
 
 CASES_DIR = Path(__file__).with_name("cases")
 
 
-class CaseError(ValueError):
-    """A case file that cannot be used: the message names the file, the key and the value."""
-
-
-def _number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _vector(n: int):
-    def check(v: Any) -> bool:
-        return isinstance(v, list) and len(v) == n and all(_number(x) for x in v)
-    return check
-
-
-def _float_or_vector3(v: Any) -> bool:
-    return _number(v) or _vector(3)(v)
-
-
-def _steps(v: Any) -> bool:
-    return isinstance(v, list) and all(_vector(2)(s) for s in v)
-
-
-def _ints(v: Any) -> bool:
-    return isinstance(v, list) and all(isinstance(i, int) and not isinstance(i, bool) for i in v)
-
-
-# key -> (check, description of what is expected)
-_TOP: dict[str, tuple[Any, str]] = {
-    "description": (lambda v: isinstance(v, str), "a string"),
-    "horizon": (lambda v: _number(v) and v > 0, "a number > 0 (s)"),
-    "dt": (lambda v: _number(v) and v > 0, "a number > 0 (s)"),
-    "x0": (_vector(6), "a list of 6 numbers"),
-    "initial_mass_estimate": (lambda v: _number(v) and v > 0, "a number > 0 (kg)"),
-}
-_SECTIONS: dict[str, dict[str, tuple[Any, str]]] = {
-    "mass": {
-        "initial": (lambda v: _number(v) and v > 0, "a number > 0 (kg)"),
-        "steps": (_steps, "a list of [time, mass] pairs"),
-    },
-    "disturbance": {
-        k: (_vector(3), "a list of 3 numbers") for k in ("amplitude", "frequency", "phase")
-    },
-    "sensor": {
-        "noise_power": (lambda v: _float_or_vector3(v) and np.all(np.asarray(v) >= 0),
-                        "a number >= 0 or a list of 3"),
-        "output_delay": (lambda v: _number(v) and v >= 0, "a number >= 0 (s)"),
-        "dropout_rate": (lambda v: _number(v) and 0 <= v < 1, "a number in [0, 1)"),
-        "missing_samples": (lambda v: _ints(v) and all(i >= 0 for i in v),
-                            "a list of sample indices >= 0"),
-    },
-    "actuator": {
-        "input_delay": (lambda v: _number(v) and v >= 0, "a number >= 0 (s)"),
-    },
-    "reference": {
-        k: (_number, "a number")
-        for k in ("speed", "accel_time", "cruise_time", "start", "yaw_step", "yaw_time",
-                  "filter_tau")
-    },
-}
+_REFERENCE_KEYS = ("speed", "accel_time", "cruise_time", "start", "yaw_step", "yaw_time",
+                   "filter_tau")
+#: The schema of a case file, declared once (:mod:`benchmarks.tomlfile`); every key optional.
+CASE_SCHEMA = Table({
+    "description": string(),
+    "horizon": number(gt=0, unit="s"),
+    "dt": number(gt=0, unit="s"),
+    "x0": vector(6),
+    "initial_mass_estimate": number(gt=0, unit="kg"),
+    "mass": Table({
+        "initial": number(gt=0, unit="kg"),
+        "steps": list_of(vector(2)),
+    }),
+    "disturbance": Table({k: vector(3) for k in ("amplitude", "frequency", "phase")}),
+    "sensor": Table({
+        "noise_power": number_or_vector(3, ge=0),
+        "output_delay": number(ge=0, unit="s"),
+        "dropout_rate": number(ge=0, lt=1),
+        "missing_samples": list_of(integer(ge=0)),
+    }),
+    "actuator": Table({"input_delay": number(ge=0, unit="s")}),
+    "reference": Table({k: number() for k in _REFERENCE_KEYS}),
+})
 
 
 @dataclass(frozen=True)
@@ -167,26 +141,10 @@ class Case:
         }
 
 
-def _check_table(where: str, table: dict[str, Any], schema: dict[str, tuple[Any, str]],
-                 prefix: str = "") -> None:
-    for key, value in table.items():
-        full = f"{prefix}{key}"
-        if key not in schema:
-            raise CaseError(f"{where}: unknown key {full!r} (value {value!r}); "
-                            f"valid keys: {sorted(prefix + k for k in schema)}")
-        check, expected = schema[key]
-        if not check(value):
-            raise CaseError(f"{where}: key {full!r} must be {expected}, got {value!r}")
-
-
 def case_from_dict(data: dict[str, Any], name: str, where: str = "<dict>") -> Case:
     """Validate a parsed case table and build the :class:`Case` (errors name ``where``)."""
-    top = {k: v for k, v in data.items() if k not in _SECTIONS}
-    _check_table(where, top, _TOP)
-    for section in _SECTIONS:
-        if section in data and not isinstance(data[section], dict):
-            raise CaseError(f"{where}: key {section!r} must be a table, got {data[section]!r}")
-        _check_table(where, data.get(section, {}), _SECTIONS[section], prefix=f"{section}.")
+    validate(data, CASE_SCHEMA, file=where, error=CaseError)
+    top = data
     mass = data.get("mass", {})
     dist = data.get("disturbance", {})
     sensor = data.get("sensor", {})
@@ -237,7 +195,7 @@ def case_from_dict(data: dict[str, Any], name: str, where: str = "<dict>") -> Ca
 def load_case(path: str | Path) -> Case:
     """Load and validate a case file."""
     path = Path(path)
-    data, _ = read_toml(path, CaseError, "case")
+    data, _ = read_toml(path, CaseError, "case")  # validated by case_from_dict
     return case_from_dict(data, path.stem, str(path))
 
 
