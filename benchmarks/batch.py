@@ -34,21 +34,18 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.cases import get_case
-from benchmarks.metrics import METRICS, compute_metrics
+from benchmarks.metrics import METRICS, TIMING_METRICS, compute_metrics
 from benchmarks.plan import Job, Plan
 from benchmarks.runner import EstimatorSpec, RunResult, simulate
+from plant.errors import ResultsError
 
 KEY = ["case", "estimator", "mode", "seed"]
 COLUMNS = [*KEY, "status", "message", "t_end", *METRICS, "options", "config"]
 #: Metrics that measure time on this machine: the only columns that differ between two runs.
-TIMING_COLUMNS = ("update_us_mean", "update_us_p95")
+TIMING_COLUMNS = TIMING_METRICS
 PACKAGES = ("twsbr-bench", "numpy", "scipy", "pandas", "filterpy", "numba", "matplotlib")
 #: Packages whose source decides the numbers of a run (hashed into every row's ``config``).
 CODE_PACKAGES = ("plant", "estimators", "benchmarks")
-
-
-class BatchError(ValueError):
-    """A batch that cannot run or resume: the message says what and where."""
 
 
 def code_hash() -> str:
@@ -125,7 +122,7 @@ def run_job(job: Job, root_seed: int, gains: str, out: str | None,
 def read_results(path: Path) -> pd.DataFrame:
     """Read a ``results.csv``; an empty frame with the columns if there is none.
 
-    Raises :class:`BatchError` naming the file when its columns are not those of
+    Raises :class:`ResultsError` naming the file when its columns are not those of
     :data:`COLUMNS` (another tool's file, or one of another version of the suite).
     """
     path = Path(path)
@@ -136,10 +133,10 @@ def read_results(path: Path) -> pd.DataFrame:
                          dtype={"case": str, "estimator": str, "mode": str, "status": str,
                                 "message": str, "options": str, "config": str})
     except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise BatchError(f"{path}: not a readable results.csv: {exc}") from None
+        raise ResultsError(f"{path}: not a readable results.csv: {exc}") from None
     missing = [c for c in COLUMNS if c not in df.columns]
     if missing:
-        raise BatchError(f"{path}: not a results.csv of this suite version: missing columns "
+        raise ResultsError(f"{path}: not a results.csv of this suite version: missing columns "
                          f"{missing}")
     return df
 
@@ -153,7 +150,7 @@ def _repair(csv_path: Path, expected: dict[tuple[str, str, str, int], str]) -> s
 
     A last line without its newline (a row cut off by a kill) and rows without a status or
     fingerprint are dropped, so they run again. A row of the plan whose fingerprint differs
-    raises :class:`BatchError`: its numbers were made with other settings or other code.
+    raises :class:`ResultsError`: its numbers were made with other settings or other code.
     """
     if not csv_path.exists() or csv_path.stat().st_size == 0:
         return set()
@@ -171,7 +168,7 @@ def _repair(csv_path: Path, expected: dict[tuple[str, str, str, int], str]) -> s
              if (k := _key_of(r)) in expected and expected[k] != r.config]
     if stale:
         shown = ", ".join("/".join(map(str, k)) for k in stale[:3])
-        raise BatchError(
+        raise ResultsError(
             f"{csv_path}: {len(stale)} row(s) of this plan were made with other settings or "
             f"other code ({shown}{', ...' if len(stale) > 3 else ''}); use a new --out, or "
             "--fresh to discard the results in it")
@@ -248,18 +245,18 @@ def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: 
     """Run every job of ``plan`` not yet in ``out/results.csv`` and return all rows.
 
     ``fresh=True`` first discards ``results.csv``, ``manifest.json`` and ``series/`` of
-    ``out``. Raises :class:`BatchError` for bad arguments, an ``out`` that is a file, or rows
+    ``out``. Raises :class:`ResultsError` for bad arguments, an ``out`` that is a file, or rows
     in ``out`` made with other settings or code.
     """
     out = Path(out)
     if jobs is None:
         jobs = os.cpu_count() or 1
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise BatchError(f"--jobs must be an integer >= 1, got {jobs!r}")
+        raise ResultsError(f"--jobs must be an integer >= 1, got {jobs!r}")
     if series_every < 0:
-        raise BatchError(f"--series-every must be >= 0 (0: no series), got {series_every}")
+        raise ResultsError(f"--series-every must be >= 0 (0: no series), got {series_every}")
     if out.exists() and not out.is_dir():
-        raise BatchError(f"--out {out} is a file, not a folder")
+        raise ResultsError(f"--out {out} is a file, not a folder")
     csv_path = out / "results.csv"
     if fresh:
         for name in ("results.csv", "manifest.json"):

@@ -10,10 +10,11 @@ import numpy as np
 import pandas as pd
 
 import estimators
-from benchmarks.cases import CaseError, case_names, get_case
+from benchmarks.cases import case_names, get_case
 from benchmarks.controller import GAINS
 from benchmarks.plan import SuiteError, load_suite, plan_from_flags
 from benchmarks.runner import MODES
+from plant.errors import TwsbrError
 
 SUMMARY_COLUMNS = ["case", "estimator", "mode", "status", "track_x_rms", "psi_max",
                    "mass_final_err_pct", "mass_settle_s", "update_us_mean"]
@@ -146,7 +147,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 "check": _cmd_check}
     try:
         return commands[args.command](args)
-    except (CaseError, SuiteError, ValueError, OSError) as exc:
+    except (TwsbrError, ValueError, OSError) as exc:
         print(f"twsbr-bench: error: {exc}", file=sys.stderr)
         return 2
 

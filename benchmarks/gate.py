@@ -33,6 +33,7 @@ import pandas as pd
 
 from benchmarks.plan import SUITES_DIR, SuiteError, load_suite
 from benchmarks.tomlfile import read_toml
+from plant.errors import BaselineError
 
 BASELINE = Path(__file__).with_name("baseline.toml")
 #: Gated accuracy metrics (lower is better) and their default tolerances (abs, rel).
@@ -52,10 +53,6 @@ DEFAULT_TOLERANCE: dict[str, tuple[float, float]] = {
 REPORTED_ONLY = ("update_us_mean",)
 _STATUS_RANK = {"ok": 0, "diverged": 1, "error": 2}
 _RUN_KEYS = {"case", "estimator", "mode", "status", *DEFAULT_TOLERANCE}
-
-
-class BaselineError(ValueError):
-    """A baseline file that cannot be used: names the file, the key and the value."""
 
 
 @dataclass(frozen=True)

@@ -2,25 +2,126 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from benchmarks.runner import RunResult
 
-#: Columns of ``results.csv`` computed here, in order.
-METRICS: tuple[str, ...] = (
-    "track_x_rms", "track_x_max", "psi_rms", "psi_max", "track_delta_rms", "track_delta_max",
-    "vel_x_rms", "vel_psi_rms", "vel_delta_rms",
-    "mass_final_err_kg", "mass_final_err_pct", "mass_rms_err", "mass_settle_s",
-    "mass_std_after10",
-    "tau_psi_rms", "tau_psi_max", "tau_delta_rms", "tau_delta_max",
-    "update_us_mean", "update_us_p95", "nan_samples", "nees_mean",
-)
-#: Velocity errors are taken for t >= this (s), mass RMS for t >= MASS_RMS_FROM (§8).
+
+@dataclass(frozen=True)
+class Metric:
+    """One per-run metric of docs/model.md §8, declared once.
+
+    The results columns, the report's units, headings and legend, and the gate's tolerances
+    derive from these records (:data:`METRIC_LIST`).
+
+    Attributes
+    ----------
+    name : str
+        Column name in ``results.csv``.
+    unit : str
+        Unit of the value (``"-"`` for a pure number).
+    title : str
+        Short heading for tables.
+    direction : {"lower", "higher", "none"}
+        Which way is better; ``"none"``: neither (a count, a consistency statistic).
+    window : str
+        The samples it is taken over (``"whole run"``, ``"t >= 5 s"``, ``"last 2 s"``).
+    doc : str
+        One line: what it measures.
+    gate : tuple of (float, float), optional
+        Default ``(abs, rel)`` tolerance of the regression gate; ``None``: not gated.
+    timing : bool
+        It measures time on this machine: reported, never gated, and the only kind of column
+        that differs between two runs of the same command.
+    """
+
+    name: str
+    unit: str
+    title: str
+    direction: str
+    window: str
+    doc: str
+    gate: tuple[float, float] | None = None
+    timing: bool = False
+
+    def __post_init__(self) -> None:
+        if self.direction not in ("lower", "higher", "none"):
+            raise ValueError(f"metric {self.name}: direction must be lower, higher or none")
+        if self.gate is not None and (self.timing or self.direction == "none"):
+            raise ValueError(f"metric {self.name}: only accuracy metrics with a direction "
+                             "can be gated")
+
+
+#: Velocity errors are taken for t >= VEL_FROM (s), the mass RMS for t >= MASS_RMS_FROM, the
+#: mass std for t >= MASS_STD_FROM, the windowed end error over the last MASS_END_WINDOW (§8).
 VEL_FROM = 1.0
 MASS_RMS_FROM = 5.0
 MASS_STD_FROM = 10.0
+MASS_END_WINDOW = 2.0
 #: Half-width of the mass settling band, relative to the true mass (§8).
 SETTLE_BAND = 0.02
+
+# The gate's runs are deterministic (fixed seeds): the tolerances only absorb round-off
+# between machines, 1 % relative with absolute floors far below the metrics' sizes.
+_WHOLE = "whole run"
+#: Every metric of §8, in the column order of ``results.csv``.
+METRIC_LIST: tuple[Metric, ...] = (
+    Metric("track_x_rms", "m", "x RMS", "lower", _WHOLE, "RMS of the tracking error x - x_r",
+           (1e-4, 0.01)),
+    Metric("track_x_max", "m", "x max", "lower", _WHOLE, "largest |x - x_r|"),
+    Metric("psi_rms", "rad", "psi RMS", "lower", _WHOLE, "RMS of the pitch psi"),
+    Metric("psi_max", "rad", "abs psi max", "lower", _WHOLE, "largest |psi|", (1e-4, 0.01)),
+    Metric("track_delta_rms", "rad", "delta RMS", "lower", _WHOLE,
+           "RMS of the yaw tracking error delta - delta_r"),
+    Metric("track_delta_max", "rad", "delta max", "lower", _WHOLE, "largest |delta - delta_r|"),
+    Metric("vel_x_rms", "m/s", "x' err RMS", "lower", f"t >= {VEL_FROM:g} s",
+           "RMS error of the estimated x'", (1e-5, 0.01)),
+    Metric("vel_psi_rms", "rad/s", "psi' err RMS", "lower", f"t >= {VEL_FROM:g} s",
+           "RMS error of the estimated psi'", (1e-5, 0.01)),
+    Metric("vel_delta_rms", "rad/s", "delta' err RMS", "lower", f"t >= {VEL_FROM:g} s",
+           "RMS error of the estimated delta'", (1e-5, 0.01)),
+    Metric("mass_final_err_kg", "kg", "mass err end (kg)", "lower", "last sample",
+           "|rhô(T) - M(T)| at the last sample"),
+    Metric("mass_final_err_pct", "%", "mass err end (%)", "lower", "last sample",
+           "|rhô(T) - M(T)| / M(T) at the last sample", (0.01, 0.01)),
+    Metric("mass_end_err_pct", "%", "mass err last 2 s (%)", "lower",
+           f"last {MASS_END_WINDOW:g} s", "mean of |rhô - M| / M over the last 2 s",
+           (0.01, 0.01)),
+    Metric("mass_rms_err", "kg", "mass err RMS", "lower", f"t >= {MASS_RMS_FROM:g} s",
+           "RMS of rhô - M", (1e-4, 0.01)),
+    Metric("mass_settle_s", "s", "mass settle", "lower", _WHOLE,
+           "time from which rhô stays in the ±2 % band of M (inf: outside it at the end)",
+           (0.01, 0.01)),
+    Metric("mass_std_after10", "kg", "mass std", "lower", f"t >= {MASS_STD_FROM:g} s",
+           "standard deviation of rhô", (1e-4, 0.01)),
+    Metric("tau_psi_rms", "N m", "tau_psi RMS", "lower", _WHOLE, "RMS of tau_psi"),
+    Metric("tau_psi_max", "N m", "tau_psi max", "lower", _WHOLE, "largest |tau_psi|"),
+    Metric("tau_delta_rms", "N m", "tau_delta RMS", "lower", _WHOLE, "RMS of tau_delta"),
+    Metric("tau_delta_max", "N m", "tau_delta max", "lower", _WHOLE, "largest |tau_delta|"),
+    Metric("update_us_mean", "µs", "µs/update", "lower", "all updates but the first",
+           "mean compute time of one estimator update", timing=True),
+    Metric("update_us_median", "µs", "µs/update (median)", "lower",
+           "all updates but the first", "median compute time of one estimator update",
+           timing=True),
+    Metric("update_us_p95", "µs", "µs/update (p95)", "lower", "all updates but the first",
+           "95th percentile of the compute time of one estimator update", timing=True),
+    Metric("nan_samples", "samples", "missing samples", "none", _WHOLE,
+           "measurements that were missing (NaN) and not used"),
+    Metric("nees_mean", "-", "mean NEES", "none", _WHOLE,
+           "mean normalised estimation error squared of [X; M] (7 dof), estimators with a "
+           "covariance"),
+)
+#: The metrics by name, in column order.
+METRIC_BY_NAME: dict[str, Metric] = {m.name: m for m in METRIC_LIST}
+#: Columns of ``results.csv`` computed here, in order.
+METRICS: tuple[str, ...] = tuple(METRIC_BY_NAME)
+#: Metrics that measure time on this machine: the only columns that differ between two runs.
+TIMING_METRICS: tuple[str, ...] = tuple(m.name for m in METRIC_LIST if m.timing)
+#: Default tolerances ``(abs, rel)`` of the gated metrics.
+GATED: dict[str, tuple[float, float]] = {m.name: m.gate for m in METRIC_LIST
+                                         if m.gate is not None}
 
 
 def _rms(v: np.ndarray) -> float:
@@ -66,6 +167,38 @@ def settling_time(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray,
     return float(t[last + 1])
 
 
+def mass_end_error_pct(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray,
+                       window: float = MASS_END_WINDOW) -> float:
+    r"""Mean relative mass error over the last ``window`` seconds, in % (§8).
+
+    .. math::
+
+        e_{end} = \frac{100}{|K|} \sum_{k \in K} \frac{|\hat\rho_k - M_k|}{M_k},
+        \qquad K = \{k : t_k \ge t_{n-1} - w\}
+
+    Less sensitive than the last sample alone (``mass_final_err_pct``) to where the noise of
+    the estimate happens to be at the end. A NaN estimate in the window gives NaN.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Sample times (s).
+    estimate, truth : ndarray, shape (n,)
+        Estimated and true mass (kg).
+    window : float
+        ``w`` (s), :data:`MASS_END_WINDOW` = 2 s.
+
+    Returns
+    -------
+    float
+        NaN for an empty run.
+    """
+    if not len(t):
+        return float("nan")
+    k = t >= t[-1] - window - 1e-9 * max(1.0, abs(t[-1]))
+    return float(100.0 * np.mean(np.abs(estimate[k] - truth[k]) / truth[k]))
+
+
 def compute_metrics(run: RunResult) -> dict[str, float]:
     """All §8 metrics of one run; NaN where a metric has no samples (a short diverged run)."""
     s = run.series
@@ -98,12 +231,14 @@ def compute_metrics(run: RunResult) -> dict[str, float]:
         out["mass_settle_s"] = settling_time(t, m_hat, m)
     else:
         out["mass_final_err_kg"] = out["mass_final_err_pct"] = out["mass_settle_s"] = np.nan
+    out["mass_end_err_pct"] = mass_end_error_pct(t, m_hat, m)
     out["mass_rms_err"] = _rms((m_hat - m)[t >= MASS_RMS_FROM])
     late = m_hat[(t >= MASS_STD_FROM) & np.isfinite(m_hat)]
     out["mass_std_after10"] = float(np.std(late)) if late.size else float("nan")
     # the first update carries the one-off compilation or cache load of the kernels: excluded
     us = run.update_s[1:][np.isfinite(run.update_s[1:])] * 1e6
     out["update_us_mean"] = float(np.mean(us)) if us.size else float("nan")
+    out["update_us_median"] = float(np.median(us)) if us.size else float("nan")
     out["update_us_p95"] = float(np.percentile(us, 95)) if us.size else float("nan")
     nees = s.get("nees")
     out["nees_mean"] = float(np.nanmean(nees)) if nees is not None else float("nan")

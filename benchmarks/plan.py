@@ -30,16 +30,13 @@ from pathlib import Path
 from typing import Any
 
 import estimators
-from benchmarks.cases import CaseError, get_case
+from benchmarks.cases import get_case
 from benchmarks.controller import GAINS
 from benchmarks.runner import MODES, EstimatorSpec
 from benchmarks.tomlfile import read_toml
+from plant.errors import CaseError, SuiteError
 
 SUITES_DIR = Path(__file__).with_name("suites")
-
-
-class SuiteError(ValueError):
-    """A suite file or run request that cannot be used: names the file, the key and the value."""
 
 
 @dataclass(frozen=True)
