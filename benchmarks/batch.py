@@ -13,11 +13,8 @@ series (decimated) for the report; ``DIR/manifest.json`` what was run, with whic
 
 from __future__ import annotations
 
-import csv
 import hashlib
-import io
 import json
-import math
 import os
 import platform
 import shutil
@@ -34,15 +31,19 @@ import numpy as np
 import pandas as pd
 
 from benchmarks.cases import get_case
-from benchmarks.metrics import METRICS, TIMING_METRICS, compute_metrics
+from benchmarks.metrics import METRICS, compute_metrics
 from benchmarks.plan import Job, Plan
+from benchmarks.results import (
+    COLUMNS,
+    KEY,
+    csv_line,
+    read_results,
+    series_path,
+    write_results,
+)
 from benchmarks.runner import EstimatorSpec, RunResult, simulate
 from plant.errors import ResultsError
 
-KEY = ["case", "estimator", "mode", "seed"]
-COLUMNS = [*KEY, "status", "message", "t_end", *METRICS, "options", "config"]
-#: Metrics that measure time on this machine: the only columns that differ between two runs.
-TIMING_COLUMNS = TIMING_METRICS
 PACKAGES = ("twsbr-bench", "numpy", "scipy", "pandas", "filterpy", "numba", "matplotlib")
 #: Packages whose source decides the numbers of a run (hashed into every row's ``config``).
 CODE_PACKAGES = ("plant", "estimators", "benchmarks")
@@ -70,11 +71,6 @@ def row_config(plan: Plan, job: Job, spec: EstimatorSpec, code: str) -> str:
         "controller_options": plan.controller_options, "code": code,
     }, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
-
-
-def series_path(out: Path, case: str, estimator: str, mode: str, seed: int) -> Path:
-    """Where the time series of one run is saved."""
-    return out / "series" / f"{case}__{estimator}__{mode}__{seed}.npz"
 
 
 def save_series(path: Path, run: RunResult, every: int) -> None:
@@ -119,28 +115,6 @@ def run_job(job: Job, root_seed: int, gains: str, out: str | None,
     return _rows(job, results)
 
 
-def read_results(path: Path) -> pd.DataFrame:
-    """Read a ``results.csv``; an empty frame with the columns if there is none.
-
-    Raises :class:`ResultsError` naming the file when its columns are not those of
-    :data:`COLUMNS` (another tool's file, or one of another version of the suite).
-    """
-    path = Path(path)
-    if not path.exists() or path.stat().st_size == 0:
-        return pd.DataFrame(columns=COLUMNS)
-    try:
-        df = pd.read_csv(path, keep_default_na=False, na_values=["nan", "NaN", ""],
-                         dtype={"case": str, "estimator": str, "mode": str, "status": str,
-                                "message": str, "options": str, "config": str})
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise ResultsError(f"{path}: not a readable results.csv: {exc}") from None
-    missing = [c for c in COLUMNS if c not in df.columns]
-    if missing:
-        raise ResultsError(f"{path}: not a results.csv of this suite version: missing columns "
-                         f"{missing}")
-    return df
-
-
 def _key_of(row: Any) -> tuple[str, str, str, int]:
     return str(row.case), str(row.estimator), str(row.mode), int(row.seed)
 
@@ -163,7 +137,7 @@ def _repair(csv_path: Path, expected: dict[tuple[str, str, str, int], str]) -> s
     valid &= df["seed"].notna()
     if not valid.all():
         df = df[valid]
-        _write_csv(df, csv_path)
+        write_results(df, csv_path)
     stale = [k for r in df.itertuples(index=False)
              if (k := _key_of(r)) in expected and expected[k] != r.config]
     if stale:
@@ -173,19 +147,6 @@ def _repair(csv_path: Path, expected: dict[tuple[str, str, str, int], str]) -> s
             f"other code ({shown}{', ...' if len(stale) > 3 else ''}); use a new --out, or "
             "--fresh to discard the results in it")
     return {_key_of(r) for r in df.itertuples(index=False)}
-
-
-def _write_csv(df: pd.DataFrame, path: Path) -> None:
-    tmp = path.with_suffix(".tmp")
-    df.to_csv(tmp, index=False, columns=COLUMNS, float_format="%.17g")
-    os.replace(tmp, path)
-
-
-def _csv_line(row: dict[str, Any]) -> str:
-    buf = io.StringIO()
-    csv.DictWriter(buf, fieldnames=COLUMNS).writerow(
-        {k: "" if isinstance(v, float) and math.isnan(v) else v for k, v in row.items()})
-    return buf.getvalue()
 
 
 def _git_commit() -> str:
@@ -285,7 +246,7 @@ def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: 
                 key = (row["case"], row["estimator"], row["mode"], row["seed"])
                 if key not in done:
                     row["config"] = configs[key]
-                    fh.write(_csv_line(row))  # one write per row: a kill cuts at most one
+                    fh.write(csv_line(row))  # one write per row: a kill cuts at most one
                     fh.flush()
             if bar is not None:
                 bar.update(len(rows))
@@ -303,7 +264,7 @@ def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: 
     if bar is not None:
         bar.close()
     df = _sorted(read_results(csv_path), plan)
-    _write_csv(df, csv_path)
+    write_results(df, csv_path)
     _write_manifest(out, plan, started, _now(), jobs)
     return df
 

@@ -25,7 +25,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from benchmarks.batch import series_path
+from benchmarks.results import series_path
 from plant import RobotParams
 from plant._jit import jit
 from plant.kernels import inertias

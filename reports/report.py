@@ -15,7 +15,7 @@ from typing import Any
 
 import pandas as pd
 
-from benchmarks.batch import read_results
+from benchmarks.results import read_manifest, read_results
 from plant import RobotParams
 from reports import claims as claims_mod
 from reports.claims import ClaimResult, ControllerRow
@@ -55,14 +55,6 @@ PARAM_INFO: dict[str, tuple[str, str]] = {
     "mass_max": ("kg", "highest admissible M"),
 }
 _OUR_FIGURE = re.compile(r"^(fig\d\d_|cmp_).*\.png$")
-
-
-def read_manifest(results_dir: Path) -> dict[str, Any]:
-    """``manifest.json`` of a results folder; ``{}`` when absent or unreadable."""
-    try:
-        return json.loads((Path(results_dir) / "manifest.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return {}
 
 
 def _code(v: object) -> str:

@@ -4,8 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmarks.batch import COLUMNS, TIMING_COLUMNS, read_results
 from benchmarks.cli import main
+from benchmarks.results import COLUMNS, TIMING_COLUMNS, read_results
 
 SHORT = """
 horizon = 2.0

@@ -7,9 +7,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmarks.batch import COLUMNS
 from benchmarks.cli import main
 from benchmarks.metrics import METRICS
+from benchmarks.results import COLUMNS
 from plant import RobotParams
 from reports.claims import (
     FAILS,
