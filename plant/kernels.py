@@ -5,7 +5,8 @@ and float64 arrays only, and is wrapped by :func:`plant._jit.jit`. The typed pub
 :mod:`plant.model`; these kernels are what the plant, the observers and the controller call in
 their inner loops.
 
-Parameter array ``p`` is :meth:`plant.params.RobotParams.as_array`. A disturbance is a
+Parameter array ``p`` is :meth:`plant.params.RobotParams.as_array`, read through the named
+indices of :data:`plant.params.PARAM_LAYOUT` (``p[R_]``, ``p[G_]``...). A disturbance is a
 ``(3, 3)`` array ``dist`` whose rows are amplitude, angular frequency and phase, so that
 ``d_i(t) = dist[0, i] sin(dist[1, i] t + dist[2, i])`` (model.md §7).
 """
@@ -17,6 +18,7 @@ import math
 import numpy as np
 
 from plant._jit import jit
+from plant.params import D_, G_, J_L, J_W, K_L, K_W, L_, M_L, M_W, R_
 
 
 @jit
@@ -27,7 +29,8 @@ def inertias(psi, mass, p):
     ``I2 = J_l + m_u l²``, ``I3 = K_l + m_u l² s² + 2 K_w + (m_w + J_w/R²) D²/2``,
     ``I3' = 2 m_u l² s c`` with ``m_u = M - m_l``. Shared by every kernel of the model.
     """
-    m_w, R, D, J_w, K_w, m_l, J_l, K_l, l = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
+    m_w, R, D, J_w, K_w = p[M_W], p[R_], p[D_], p[J_W], p[K_W]
+    m_l, J_l, K_l, l = p[M_L], p[J_L], p[K_L], p[L_]
     m_u = mass - m_l
     s = math.sin(psi)
     c = math.cos(psi)
@@ -42,7 +45,7 @@ def inertias(psi, mass, p):
 @jit
 def fg(psi, xd, psid, deltad, mass, p):
     """Return ``(f1, f2, f3, g11, g21, g32)`` of §2 at pitch ``psi``, velocities and mass ``M``."""
-    R, D, g = p[1], p[2], p[9]
+    R, D, g = p[R_], p[D_], p[G_]
     s, c, I1, b, I2, I3, I3p = inertias(psi, mass, p)
     den = I1 * I2 - b * b * c * c
     r1 = b * s * (psid * psid + deltad * deltad)
@@ -59,7 +62,7 @@ def fg(psi, xd, psid, deltad, mass, p):
 @jit
 def fg_dmass(psi, xd, psid, deltad, mass, p):
     """Return the analytic derivatives of ``(f1, f2, f3, g11, g21, g32)`` with respect to M."""
-    R, D, l, g = p[1], p[2], p[8], p[9]
+    R, D, l, g = p[R_], p[D_], p[L_], p[G_]
     s, c, I1, b, I2, I3, I3p = inertias(psi, mass, p)
     # derivatives of the inertias with respect to M (m_u = M - m_l)
     dI1 = 1.0
@@ -190,7 +193,7 @@ def rk4_plant_tuple(X, u, mass, p, dist, t, dt):
 @jit
 def energy_k(psi, xd, psid, deltad, mass, p):
     """Total mechanical energy ``E`` of §2 (potential zero at the axle)."""
-    g = p[9]
+    g = p[G_]
     s, c, I1, b, I2, I3, _ = inertias(psi, mass, p)
     return (0.5 * I1 * xd * xd + b * c * xd * psid + 0.5 * I2 * psid * psid
             + 0.5 * I3 * deltad * deltad + b * g * c)

@@ -7,8 +7,28 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
-#: Positions of the parameters in the packed array used by the compiled kernels.
-M_W, R_, D_, J_W, K_W, M_L, J_L, K_L, L_, G_ = range(10)
+from plant.layout import Layout
+
+#: The parameter array ``p`` of the compiled kernels (:meth:`RobotParams.as_array`): one
+#: element per known parameter of §1, named as the :class:`RobotParams` field it holds, in
+#: this order. The index constants below and :meth:`RobotParams.as_array` derive from it;
+#: the kernels read ``p[R_]``, ``p[G_]``... (numba freezes these module globals when it
+#: compiles, and its cache keys on the kernel's own file only: clear ``__pycache__`` after
+#: reordering this declaration).
+PARAM_LAYOUT = Layout(("m_w", 1), ("R", 1), ("D", 1), ("J_w", 1), ("K_w", 1),
+                      ("m_l", 1), ("J_l", 1), ("K_l", 1), ("l", 1), ("g", 1))
+M_W = PARAM_LAYOUT.offset("m_w")
+R_ = PARAM_LAYOUT.offset("R")
+D_ = PARAM_LAYOUT.offset("D")
+J_W = PARAM_LAYOUT.offset("J_w")
+K_W = PARAM_LAYOUT.offset("K_w")
+M_L = PARAM_LAYOUT.offset("m_l")
+J_L = PARAM_LAYOUT.offset("J_l")
+K_L = PARAM_LAYOUT.offset("K_l")
+L_ = PARAM_LAYOUT.offset("l")
+G_ = PARAM_LAYOUT.offset("g")
+#: Length of the parameter array.
+N_PARAMS = PARAM_LAYOUT.length
 
 
 @dataclass(frozen=True)
@@ -78,12 +98,17 @@ class RobotParams:
             )
 
     def as_array(self) -> np.ndarray:
-        """Pack ``m_w, R, D, J_w, K_w, m_l, J_l, K_l, l, g`` for the compiled kernels."""
-        return np.array(
-            [self.m_w, self.R, self.D, self.J_w, self.K_w,
-             self.m_l, self.J_l, self.K_l, self.l, self.g],
-            dtype=np.float64,
-        )
+        """The parameter array ``p`` of the compiled kernels, laid out by :data:`PARAM_LAYOUT`.
+
+        Returns
+        -------
+        ndarray, shape (N_PARAMS,)
+            A new float64 array; element ``PARAM_LAYOUT.offset(name)`` is the field ``name``.
+        """
+        out = PARAM_LAYOUT.zeros()
+        for name in PARAM_LAYOUT.names:
+            out[PARAM_LAYOUT.offset(name)] = getattr(self, name)
+        return out
 
     def to_dict(self) -> dict[str, float]:
         """Return the parameters as a plain dictionary (for reports and manifests)."""

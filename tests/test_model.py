@@ -169,3 +169,18 @@ def test_plant_step_uses_the_model(params):
         F, G = dynamics(x[:3], x[3:], 6.0, params)
         x = x + (1e-3 / n) * np.concatenate([x[3:], F + G @ np.array([1.0, 0.5])])
     np.testing.assert_allclose(sim.state, x, rtol=0, atol=1e-8)
+
+
+def test_parameter_array_follows_its_layout():
+    """``as_array`` and the kernels' index constants derive from ``PARAM_LAYOUT`` (§1)."""
+    from plant import params as pm
+
+    p = RobotParams(m_w=0.6, R=0.11, D=0.42, J_w=3e-3, K_w=1.5e-3, m_l=4.2, J_l=0.12,
+                    K_l=0.13, l=0.45, g=9.80)
+    arr = p.as_array()
+    assert arr.dtype == np.float64 and arr.shape == (pm.N_PARAMS,) == (10,)
+    for name in pm.PARAM_LAYOUT.names:
+        assert arr[pm.PARAM_LAYOUT.offset(name)] == getattr(p, name)
+    # the historical positions, imported by name elsewhere, are unchanged
+    assert (pm.M_W, pm.R_, pm.D_, pm.J_W, pm.K_W, pm.M_L, pm.J_L, pm.K_L, pm.L_,
+            pm.G_) == tuple(range(10))
