@@ -15,9 +15,21 @@ import scipy.linalg
 from plant import RobotParams, linearize_upright
 from plant._jit import jit
 from plant.kernels import fg
+from plant.layout import Layout
+from plant.params import N_PARAMS
 
 GainsName = Literal["lqr", "isotropic"]
 GAINS: tuple[str, ...] = ("lqr", "isotropic")
+
+#: The constants of :func:`control_step`, packed per gain set by :class:`TrackingController`:
+#: the diagonal gains ``kp`` and ``kd`` (x, psi, delta), the robot parameter array ``p``
+#: (:data:`plant.params.PARAM_LAYOUT`) and the torque limit ``u_max`` (N m). The offsets
+#: below, frozen into the kernel by numba, derive from it.
+CONTROL_PACK = Layout(("kp", 3), ("kd", 3), ("p", N_PARAMS), ("u_max", 1))
+C_KP, C_KP_END = CONTROL_PACK.offset("kp"), CONTROL_PACK.slice("kp").stop
+C_KD, C_KD_END = CONTROL_PACK.offset("kd"), CONTROL_PACK.slice("kd").stop
+C_P, C_P_END = CONTROL_PACK.offset("p"), CONTROL_PACK.slice("p").stop
+C_U_MAX = CONTROL_PACK.offset("u_max")
 
 
 @jit
@@ -38,11 +50,12 @@ def control_law(xh, rho, q_r, qd_r, qdd_r, kp, kd, p, u_max):
 
 @jit
 def control_step(xh, rho, q_r, qd_r, qdd_r, c):
-    """:func:`control_law` with its constants packed in ``c = [kp (3), kd (3), p (10), u_max]``.
+    """:func:`control_law` with its constants packed in ``c`` (layout :data:`CONTROL_PACK`).
 
     The per-sample entry point of :class:`TrackingController` (§4): fewer arguments to unbox.
     """
-    return control_law(xh, rho, q_r, qd_r, qdd_r, c[0:3], c[3:6], c[6:16], c[16])
+    return control_law(xh, rho, q_r, qd_r, qdd_r, c[C_KP:C_KP_END], c[C_KD:C_KD_END],
+                       c[C_P:C_P_END], c[C_U_MAX])
 
 
 def lqr_gains(
@@ -125,7 +138,8 @@ class TrackingController:
         self._last_packed = self._iso_packed
 
     def _pack(self, gains: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-        return np.concatenate([gains[0], gains[1], self._p, [self.torque_limit]])
+        """The :data:`CONTROL_PACK` array of :func:`control_step` for ``gains = (Kp, Kd)``."""
+        return CONTROL_PACK.pack(kp=gains[0], kd=gains[1], p=self._p, u_max=self.torque_limit)
 
     def clip_mass(self, mass: float) -> float:
         """The mass the law uses: the estimate clipped to the admissible range of §1."""

@@ -151,3 +151,21 @@ def test_unknown_gains_name_is_rejected_naming_it():
 def test_bad_controller_options_name_the_option(option):
     with pytest.raises(ValueError, match=rf"controller {option}.*-1"):
         TrackingController(PARAMS, "lqr", **{option: -1.0})
+
+
+def test_packed_constants_follow_their_layout():
+    """``control_step`` on the ``CONTROL_PACK`` array is ``control_law`` on its named blocks."""
+    from benchmarks.controller import CONTROL_PACK, control_step
+
+    kp, kd = lqr_gains(6.0, PARAMS)
+    ctrl = TrackingController(PARAMS, "lqr", torque_limit=7.0)
+    c = ctrl._pack((kp, kd))
+    assert c.shape == (CONTROL_PACK.length,) == (17,)
+    np.testing.assert_array_equal(CONTROL_PACK.view(c, "kp"), kp)
+    np.testing.assert_array_equal(CONTROL_PACK.view(c, "kd"), kd)
+    np.testing.assert_array_equal(CONTROL_PACK.view(c, "p"), P)
+    assert CONTROL_PACK.view(c, "u_max")[0] == 7.0
+    X = np.array([0.1, 0.03, 0.2, 0.4, -0.2, 0.1])
+    q_r, qd_r, qdd_r = np.array([0.2, 0.0, 0.3]), np.array([0.5, 0.0, 0.1]), np.full(3, 0.05)
+    np.testing.assert_array_equal(control_step(X, 6.0, q_r, qd_r, qdd_r, c),
+                                  control_law(X, 6.0, q_r, qd_r, qdd_r, kp, kd, P, 7.0))
