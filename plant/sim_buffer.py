@@ -1,8 +1,46 @@
-"""The simulator's sample as one compiled call on a packed work buffer (model.md §2, §5, §7).
+"""The simulator's sample as one compiled call on two packed work arrays (model.md §2, §5, §7).
 
-:class:`plant.simulator.Simulator` lays out its state, delay rings, pre-drawn noise and
-schedules in one float64 buffer (layout below) and advances a whole sample with
-``sim_step(buf, u)``; the model itself is in :mod:`plant.kernels`.
+:class:`plant.simulator.Simulator` keeps its state, delay rings, pre-drawn random numbers and
+schedules in a float64 array ``fw`` and its counters, switches, region offsets and sample
+indices in an int64 array ``iw``, and advances a whole sample with ``sim_step(fw, iw, u)``;
+the model itself is in :mod:`plant.kernels`.
+
+Notes
+-----
+Each array is a fixed head, declared once below (:data:`SIM_FLOAT_HEAD`,
+:data:`SIM_INT_HEAD`), followed by the variable-length regions of one simulator, appended by
+:func:`sim_layouts`. The kernels' offsets ``FW_*`` and ``IW_*`` (module constants, frozen by
+numba) derive from the heads; the offsets of the variable regions are run-time values, held
+in the ``off_*`` slots of ``iw``.
+
+Float head, ``fw``:
+
+- ``x`` (6): the true state ``[x, psi, delta, x', psi', delta']``;
+- ``u_applied`` (2): the input that acted over the last step;
+- ``p``: the robot parameters (:data:`plant.params.PARAM_LAYOUT`);
+- ``dist`` (9): the ``(3, 3)`` disturbance of :func:`plant.kernels.plant_rhs`, row-major;
+- ``noise_std`` (3): the noise std per output channel;
+- ``dt`` (1): the sample time (s); ``dropout_rate`` (1): the dropout probability.
+
+Float regions (:data:`FLOAT_REGIONS`): ``masses`` (the initial mass, then one per step of the
+schedule), ``u_ring`` (``n_in`` rows of 2, ``n_in`` = input delay + 1), ``y_ring`` (``n_out``
+rows of 3, output delay + 1), ``noise`` (``block`` rows of 3 pre-drawn standard normals),
+``drop`` (``block`` pre-drawn uniforms).
+
+Int head, ``iw``:
+
+- ``k``: the sample index of the state; ``drawn``: the random numbers are drawn for the
+  samples ``drawn - block <= k < drawn``;
+- ``n_in``, ``n_out``: ring lengths; ``block``: rows of pre-drawn random numbers;
+- ``j_mass``: mass steps in force at ``k``; ``n_steps``: mass steps;
+- ``miss``: pointer into the sorted missing samples; ``n_miss``: missing samples;
+- ``noise_on``, ``drop_on``: 1 when any noise std, or the dropout rate, is > 0;
+- ``off_<region>``: the first index of each variable region (in ``fw`` for a float region,
+  in ``iw`` for an int one).
+
+Int regions (:data:`INT_REGIONS`): ``steps`` (the sample from which each mass step acts) and
+``missed`` (the sorted missing samples), each closed by the sentinel :data:`K_NEVER` so that
+neither is empty.
 """
 
 from __future__ import annotations
@@ -13,135 +51,168 @@ import numpy as np
 
 from plant._jit import jit
 from plant.kernels import rk4_plant_tuple
+from plant.layout import Layout
+from plant.params import N_PARAMS
 
-#
-# The plant of :class:`plant.simulator.Simulator` lives in one flat float64 work buffer ``buf``
-# so that one compiled call with two arguments, ``sim_step(buf, u)``, advances a whole sample.
-# ``iw = buf.view(int64)`` reads the integer slots of the same memory; float and integer slots
-# never overlap. Layout (index space of ``buf`` and ``iw`` alike):
-#
-# - ``[0:SIM_I_HEAD]`` integers: the scalars ``SIM_K`` ... ``SIM_DRAWN`` below;
-# - ``[SIM_X:+6]`` the true state, ``[SIM_UA:+2]`` the applied input, ``[SIM_P:+10]`` the
-#   robot parameters, ``[SIM_DIST:+9]`` the (3, 3) disturbance row-major, ``[SIM_STD:+3]`` the
-#   noise std per channel, ``[SIM_DT]``, ``[SIM_RATE]`` the dropout rate (floats);
-# - at the offsets held in the integer head: the masses of the schedule, the input ring
-#   (``n_in`` x 2), the output ring (``n_out`` x 3), the pre-drawn standard normals
-#   (``block`` x 3), the pre-drawn uniforms (``block``) (floats), then the sample indices from
-#   which each mass step acts and the sorted missing-sample indices (integers).
-#
-# The pre-drawn block covers the samples ``iw[SIM_DRAWN] - block <= k < iw[SIM_DRAWN]``.
-SIM_K = 0  # sample index k of the state
-SIM_N_IN = 1  # input ring length, input delay + 1
-SIM_N_OUT = 2  # output ring length, output delay + 1
-SIM_J_MASS = 3  # number of mass steps in force at k
-SIM_N_STEPS = 4  # number of mass steps
-SIM_MISS = 5  # pointer into the sorted missing samples
-SIM_N_MISS = 6  # number of missing samples
-SIM_NOISE_ON = 7  # 1 when any noise std > 0
-SIM_DROP_ON = 8  # 1 when the dropout rate > 0
-SIM_BLOCK = 9  # rows of pre-drawn random numbers
-SIM_OFF_MASS = 10  # offsets of the variable regions
-SIM_OFF_U = 11
-SIM_OFF_Y = 12
-SIM_OFF_NOISE = 13
-SIM_OFF_DROP = 14
-SIM_OFF_STEPS = 15
-SIM_OFF_MISSED = 16
-SIM_DRAWN = 17  # random numbers are drawn for the samples k < iw[SIM_DRAWN]
-SIM_I_HEAD = 18
+#: A sample index never reached (mass steps and missing samples beyond it never act).
+K_NEVER = 2**62
+#: Width of a row of the input ring (``u = [tau_psi, tau_delta]``).
+N_U = 2
+#: Width of a row of the output ring and of the noise block (``y = X1``).
+N_Y = 3
 
-SIM_X = SIM_I_HEAD
-SIM_UA = SIM_X + 6
-SIM_P = SIM_UA + 2
-SIM_DIST = SIM_P + 10
-SIM_STD = SIM_DIST + 9
-SIM_DT = SIM_STD + 3
-SIM_RATE = SIM_DT + 1
-SIM_HEAD = SIM_RATE + 1
+#: Float regions of one simulator, in order after the float head.
+FLOAT_REGIONS = ("masses", "u_ring", "y_ring", "noise", "drop")
+#: Int regions of one simulator, in order after the int head.
+INT_REGIONS = ("steps", "missed")
+
+#: Fixed head of the float64 array ``fw`` (blocks described in the module docstring).
+SIM_FLOAT_HEAD = (("x", 6), ("u_applied", N_U), ("p", N_PARAMS), ("dist", 9),
+                  ("noise_std", N_Y), ("dt", 1), ("dropout_rate", 1))
+#: Fixed head of the int64 array ``iw`` (slots described in the module docstring).
+SIM_INT_HEAD = ((("k", 1), ("drawn", 1), ("n_in", 1), ("n_out", 1), ("block", 1),
+                 ("j_mass", 1), ("n_steps", 1), ("miss", 1), ("n_miss", 1),
+                 ("noise_on", 1), ("drop_on", 1))
+                + tuple((f"off_{r}", 1) for r in FLOAT_REGIONS + INT_REGIONS))
+SIM_FLOAT = Layout(*SIM_FLOAT_HEAD)
+SIM_INT = Layout(*SIM_INT_HEAD, dtype=np.int64)
+
+FW_X, FW_X_END = SIM_FLOAT.offset("x"), SIM_FLOAT.slice("x").stop
+FW_UA, FW_UA_END = SIM_FLOAT.offset("u_applied"), SIM_FLOAT.slice("u_applied").stop
+FW_P, FW_P_END = SIM_FLOAT.offset("p"), SIM_FLOAT.slice("p").stop
+FW_DIST, FW_DIST_END = SIM_FLOAT.offset("dist"), SIM_FLOAT.slice("dist").stop
+FW_STD = SIM_FLOAT.offset("noise_std")
+FW_DT = SIM_FLOAT.offset("dt")
+FW_RATE = SIM_FLOAT.offset("dropout_rate")
+
+IW_K = SIM_INT.offset("k")
+IW_DRAWN = SIM_INT.offset("drawn")
+IW_N_IN = SIM_INT.offset("n_in")
+IW_N_OUT = SIM_INT.offset("n_out")
+IW_BLOCK = SIM_INT.offset("block")
+IW_J_MASS = SIM_INT.offset("j_mass")
+IW_N_STEPS = SIM_INT.offset("n_steps")
+IW_MISS = SIM_INT.offset("miss")
+IW_N_MISS = SIM_INT.offset("n_miss")
+IW_NOISE_ON = SIM_INT.offset("noise_on")
+IW_DROP_ON = SIM_INT.offset("drop_on")
+IW_OFF_MASSES = SIM_INT.offset("off_masses")
+IW_OFF_U_RING = SIM_INT.offset("off_u_ring")
+IW_OFF_Y_RING = SIM_INT.offset("off_y_ring")
+IW_OFF_NOISE = SIM_INT.offset("off_noise")
+IW_OFF_DROP = SIM_INT.offset("off_drop")
+IW_OFF_STEPS = SIM_INT.offset("off_steps")
+IW_OFF_MISSED = SIM_INT.offset("off_missed")
+
+
+def sim_layouts(n_masses: int, n_in: int, n_out: int, block: int, n_steps: int,
+                n_missed: int) -> tuple[Layout, Layout]:
+    """The float and int layouts of one simulator: the fixed heads, then its regions.
+
+    Parameters
+    ----------
+    n_masses : int
+        Masses of the schedule (1 + its steps).
+    n_in, n_out : int
+        Lengths of the input and output rings (delay in samples + 1).
+    block : int
+        Rows of pre-drawn random numbers.
+    n_steps, n_missed : int
+        Mass steps and missing samples (each region gets one more slot, the sentinel).
+
+    Returns
+    -------
+    (Layout, Layout)
+        The layout of ``fw`` (float64) and of ``iw`` (int64); their first blocks are
+        :data:`SIM_FLOAT` and :data:`SIM_INT`, so the ``FW_*`` and ``IW_*`` offsets hold.
+    """
+    fw = Layout(*SIM_FLOAT_HEAD, ("masses", n_masses), ("u_ring", N_U * n_in),
+                ("y_ring", N_Y * n_out), ("noise", N_Y * block), ("drop", block))
+    iw = Layout(*SIM_INT_HEAD, ("steps", n_steps + 1), ("missed", n_missed + 1),
+                dtype=np.int64)
+    return fw, iw
 
 
 @jit
 def sim_advance_mass(iw):
-    """Count the mass steps in force at the sample ``iw[SIM_K]`` (piecewise constant, §7)."""
-    k = iw[SIM_K]
-    j = iw[SIM_J_MASS]
-    off = iw[SIM_OFF_STEPS]
-    while j < iw[SIM_N_STEPS] and iw[off + j] <= k:
+    """Count the mass steps in force at the sample ``iw[IW_K]`` (piecewise constant, §7)."""
+    k = iw[IW_K]
+    j = iw[IW_J_MASS]
+    off = iw[IW_OFF_STEPS]
+    while j < iw[IW_N_STEPS] and iw[off + j] <= k:
         j += 1
-    iw[SIM_J_MASS] = j
+    iw[IW_J_MASS] = j
 
 
 @jit
-def sim_measure(f, iw):
-    """Return ``y_k`` for the sample ``k = iw[SIM_K]``: delayed, noisy, or NaN if missing.
+def sim_measure(fw, iw):
+    """Return ``y_k`` for the sample ``k = iw[IW_K]``: delayed, noisy, or NaN if missing.
 
     The output ring holds ``X1`` of the last ``n_out`` samples; the noise of sample ``k`` is
     row ``k % block`` of the pre-drawn normals scaled by the channel std (variance
     ``power / dt``); the sample is NaN when its pre-drawn uniform is below the dropout rate or
     ``k`` is a missing sample (§5, §7).
     """
-    k = iw[SIM_K]
-    n_out = iw[SIM_N_OUT]
-    w = iw[SIM_OFF_Y] + 3 * (k % n_out)
-    r = iw[SIM_OFF_Y] + 3 * ((k + 1) % n_out)
-    for c in range(3):
-        f[w + c] = f[SIM_X + c]
-    y = np.empty(3)
-    for c in range(3):
-        y[c] = f[r + c]
-    row = k % iw[SIM_BLOCK]
-    if iw[SIM_NOISE_ON] != 0:
-        off = iw[SIM_OFF_NOISE] + 3 * row
-        for c in range(3):
-            y[c] = y[c] + f[SIM_STD + c] * f[off + c]
+    k = iw[IW_K]
+    n_out = iw[IW_N_OUT]
+    w = iw[IW_OFF_Y_RING] + N_Y * (k % n_out)
+    r = iw[IW_OFF_Y_RING] + N_Y * ((k + 1) % n_out)
+    for c in range(N_Y):
+        fw[w + c] = fw[FW_X + c]
+    y = np.empty(N_Y)
+    for c in range(N_Y):
+        y[c] = fw[r + c]
+    row = k % iw[IW_BLOCK]
+    if iw[IW_NOISE_ON] != 0:
+        off = iw[IW_OFF_NOISE] + N_Y * row
+        for c in range(N_Y):
+            y[c] = y[c] + fw[FW_STD + c] * fw[off + c]
     dropped = False
-    if iw[SIM_DROP_ON] != 0:
-        dropped = f[iw[SIM_OFF_DROP] + row] < f[SIM_RATE]
-    m = iw[SIM_MISS]
-    n_miss = iw[SIM_N_MISS]
-    off_m = iw[SIM_OFF_MISSED]
+    if iw[IW_DROP_ON] != 0:
+        dropped = fw[iw[IW_OFF_DROP] + row] < fw[FW_RATE]
+    m = iw[IW_MISS]
+    n_miss = iw[IW_N_MISS]
+    off_m = iw[IW_OFF_MISSED]
     while m < n_miss and iw[off_m + m] < k:
         m += 1
-    iw[SIM_MISS] = m
+    iw[IW_MISS] = m
     if dropped or (m < n_miss and iw[off_m + m] == k):
-        for c in range(3):
+        for c in range(N_Y):
             y[c] = np.nan
     return y
 
 
 @jit
-def sim_step(buf, u):
-    """Advance the packed plant ``buf`` one sample with ``u_k``; return ``y_{k+1}`` (§2, §5, §7).
+def sim_step(fw, iw, u):
+    """Advance the packed plant ``(fw, iw)`` one sample with ``u_k``; return ``y_{k+1}``.
 
     ``u_k`` enters the input ring and the input of ``n_in - 1`` samples ago acts over
     ``[t_k, t_{k+1})`` (ZOH), at the mass in force at ``t_k``, through
-    :func:`rk4_plant_tuple`. Returns ``None`` and changes nothing when ``u`` is not finite or
-    when the random numbers of sample ``k + 1`` are not drawn yet (the caller draws the next
-    block, then calls again).
+    :func:`rk4_plant_tuple` (§2, §5, §7). Returns ``None`` and changes nothing when ``u`` is
+    not finite or when the random numbers of sample ``k + 1`` are not drawn yet (the caller
+    draws the next block, then calls again).
     """
-    f = buf
-    iw = buf.view(np.int64)
-    k = iw[SIM_K]
-    if not (math.isfinite(u[0]) and math.isfinite(u[1])) or k + 1 >= iw[SIM_DRAWN]:
+    k = iw[IW_K]
+    if not (math.isfinite(u[0]) and math.isfinite(u[1])) or k + 1 >= iw[IW_DRAWN]:
         return None
-    n_in = iw[SIM_N_IN]
-    w = iw[SIM_OFF_U] + 2 * (k % n_in)
-    r = iw[SIM_OFF_U] + 2 * ((k + 1) % n_in)
-    f[w] = u[0]
-    f[w + 1] = u[1]
-    f[SIM_UA] = f[r]
-    f[SIM_UA + 1] = f[r + 1]
-    mass = f[iw[SIM_OFF_MASS] + iw[SIM_J_MASS]]
-    dt = f[SIM_DT]
+    n_in = iw[IW_N_IN]
+    w = iw[IW_OFF_U_RING] + N_U * (k % n_in)
+    r = iw[IW_OFF_U_RING] + N_U * ((k + 1) % n_in)
+    fw[w] = u[0]
+    fw[w + 1] = u[1]
+    fw[FW_UA] = fw[r]
+    fw[FW_UA + 1] = fw[r + 1]
+    mass = fw[iw[IW_OFF_MASSES] + iw[IW_J_MASS]]
+    dt = fw[FW_DT]
     x0, x1, x2, x3, x4, x5 = rk4_plant_tuple(
-        f[SIM_X:SIM_X + 6], f[SIM_UA:SIM_UA + 2], mass, f[SIM_P:SIM_P + 10],
-        f[SIM_DIST:SIM_DIST + 9].reshape((3, 3)), k * dt, dt)
-    f[SIM_X] = x0
-    f[SIM_X + 1] = x1
-    f[SIM_X + 2] = x2
-    f[SIM_X + 3] = x3
-    f[SIM_X + 4] = x4
-    f[SIM_X + 5] = x5
-    iw[SIM_K] = k + 1
+        fw[FW_X:FW_X_END], fw[FW_UA:FW_UA_END], mass, fw[FW_P:FW_P_END],
+        fw[FW_DIST:FW_DIST_END].reshape((3, 3)), k * dt, dt)
+    fw[FW_X] = x0
+    fw[FW_X + 1] = x1
+    fw[FW_X + 2] = x2
+    fw[FW_X + 3] = x3
+    fw[FW_X + 4] = x4
+    fw[FW_X + 5] = x5
+    iw[IW_K] = k + 1
     sim_advance_mass(iw)
-    return sim_measure(f, iw)
+    return sim_measure(fw, iw)

@@ -13,14 +13,25 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from plant import sim_buffer as _k
 from plant.params import RobotParams
-from plant.sim_buffer import sim_advance_mass, sim_measure, sim_step
+from plant.sim_buffer import (
+    FLOAT_REGIONS,
+    INT_REGIONS,
+    IW_DRAWN,
+    IW_J_MASS,
+    IW_K,
+    IW_MISS,
+    K_NEVER,
+    N_U,
+    N_Y,
+    sim_advance_mass,
+    sim_layouts,
+    sim_measure,
+    sim_step,
+)
 
 #: Initial state of every case of §7: ``[x, psi, delta, x', psi', delta']``.
 DEFAULT_X0 = (0.0, 0.05, 0.0, 0.0, 0.0, 0.0)
-#: A sample index never reached (mass steps and missing samples beyond it never act).
-_K_NEVER = 2**62
 #: Rows of random numbers drawn at once from each seeded stream (noise, dropout).
 NOISE_BLOCK = 1024
 _F64 = np.dtype(np.float64)
@@ -100,10 +111,10 @@ class MassSchedule:
         out = []
         for ts, _ in self.steps:
             edge = ts - 1e-12
-            k = max(0, min(math.ceil(edge / dt), _K_NEVER))
+            k = max(0, min(math.ceil(edge / dt), K_NEVER))
             while k > 0 and (k - 1) * dt >= edge:
                 k -= 1
-            while k < _K_NEVER and k * dt < edge:
+            while k < K_NEVER and k * dt < edge:
                 k += 1
             out.append(k)
         return out
@@ -145,11 +156,11 @@ class Simulator:
     Notes
     -----
     A whole sample (input ring, RK4 step at the scheduled mass, output ring, noise, dropout,
-    missing samples) is one compiled call, :func:`plant.sim_buffer.sim_step`, on one packed work
-    buffer (layout in :mod:`plant.kernels`). The noise normals and the dropout uniforms are
-    drawn from their seeded streams in blocks of :data:`NOISE_BLOCK` rows; a block holds
-    exactly the numbers that one draw per sample would give, so a seed gives the same run as
-    drawing sample by sample (``docs/performance.md``).
+    missing samples) is one compiled call, :func:`plant.sim_buffer.sim_step`, on a packed
+    float64 work array and an int64 one (layout in :mod:`plant.sim_buffer`). The noise
+    normals and the dropout uniforms are drawn from their seeded streams in blocks of
+    :data:`NOISE_BLOCK` rows; a block holds exactly the numbers that one draw per sample would
+    give, so a seed gives the same run as drawing sample by sample (``docs/performance.md``).
     """
 
     def __init__(
@@ -196,65 +207,43 @@ class Simulator:
         self.reset()
 
     def _pack(self) -> None:
-        """Lay out the work buffer of :func:`plant.sim_buffer.sim_step` (layout in its module)."""
+        """Lay out the work arrays of :func:`plant.sim_buffer.sim_step` (layout in its module)."""
         masses = [self.mass_schedule.initial] + [m for _, m in self.mass_schedule.steps]
-        self._masses = np.array(masses, dtype=np.float64)
         steps = self.mass_schedule.step_samples(self.dt)
-        missed = sorted(min(k, _K_NEVER) for k in self.missing_samples)
+        missed = sorted(min(k, K_NEVER) for k in self.missing_samples)
         n_in, n_out, block = self.input_delay_steps + 1, self.output_delay_steps + 1, NOISE_BLOCK
-        off_mass = _k.SIM_HEAD
-        off_u = off_mass + len(masses)
-        off_y = off_u + 2 * n_in
-        off_noise = off_y + 3 * n_out
-        off_drop = off_noise + 3 * block
-        off_steps = off_drop + block
-        off_missed = off_steps + len(steps)
-        buf = np.zeros(off_missed + len(missed))
-        iw = buf.view(np.int64)  # the integer slots of the same memory
-        iw[_k.SIM_N_IN] = n_in
-        iw[_k.SIM_N_OUT] = n_out
-        iw[_k.SIM_N_STEPS] = len(steps)
-        iw[_k.SIM_N_MISS] = len(missed)
-        iw[_k.SIM_NOISE_ON] = int(np.any(self.noise_std > 0))
-        iw[_k.SIM_DROP_ON] = int(self.dropout_rate > 0)
-        iw[_k.SIM_BLOCK] = block
-        iw[_k.SIM_OFF_MASS] = off_mass
-        iw[_k.SIM_OFF_U] = off_u
-        iw[_k.SIM_OFF_Y] = off_y
-        iw[_k.SIM_OFF_NOISE] = off_noise
-        iw[_k.SIM_OFF_DROP] = off_drop
-        iw[_k.SIM_OFF_STEPS] = off_steps
-        iw[_k.SIM_OFF_MISSED] = off_missed
-        iw[off_steps:] = steps + missed
-        buf[_k.SIM_P:_k.SIM_P + 10] = self._p
-        buf[_k.SIM_DIST:_k.SIM_DIST + 9] = self._dist.ravel()
-        buf[_k.SIM_STD:_k.SIM_STD + 3] = self.noise_std
-        buf[_k.SIM_DT] = self.dt
-        buf[_k.SIM_RATE] = self.dropout_rate
-        buf[off_mass:off_u] = self._masses
-        self._buf = buf
-        self._noise_on = bool(iw[_k.SIM_NOISE_ON])
-        self._drop_on = bool(iw[_k.SIM_DROP_ON])
+        noise_on, drop_on = bool(np.any(self.noise_std > 0)), self.dropout_rate > 0
+        fl, il = sim_layouts(len(masses), n_in, n_out, block, len(steps), len(missed))
+        self._fw = fl.pack(p=self._p, dist=self._dist.ravel(), noise_std=self.noise_std,
+                           dt=self.dt, dropout_rate=self.dropout_rate, masses=masses)
+        offsets = {f"off_{r}": fl.offset(r) for r in FLOAT_REGIONS}
+        offsets.update({f"off_{r}": il.offset(r) for r in INT_REGIONS})
+        self._iw = il.pack(offsets, n_in=n_in, n_out=n_out, block=block,
+                           n_steps=len(steps), n_miss=len(missed),
+                           noise_on=int(noise_on), drop_on=int(drop_on),
+                           steps=steps + [K_NEVER], missed=missed + [K_NEVER])
+        self._layouts = fl, il
+        self._noise_on, self._drop_on = noise_on, drop_on
         self._block = block
         self._bind_views()
 
-    _VIEWS = ("_iw", "_x", "_u_applied", "_u_ring", "_y_ring", "_noise_block", "_drop_block")
+    _VIEWS = ("_x", "_u_applied", "_masses", "_u_ring", "_y_ring", "_noise_block",
+              "_drop_block")
 
     def _bind_views(self) -> None:
-        """Name the regions of the work buffer (views: they share its memory)."""
-        buf = self._buf
-        iw = self._iw = buf.view(np.int64)
-        off_u, off_y = iw[_k.SIM_OFF_U], iw[_k.SIM_OFF_Y]
-        off_noise, off_drop = iw[_k.SIM_OFF_NOISE], iw[_k.SIM_OFF_DROP]
-        self._x = buf[_k.SIM_X:_k.SIM_X + 6]
-        self._u_applied = buf[_k.SIM_UA:_k.SIM_UA + 2]
-        self._u_ring = buf[off_u:off_y].reshape(-1, 2)
-        self._y_ring = buf[off_y:off_noise].reshape(-1, 3)
-        self._noise_block = buf[off_noise:off_drop].reshape(-1, 3)
-        self._drop_block = buf[off_drop:iw[_k.SIM_OFF_STEPS]]
+        """Name the regions of the work arrays (views: they share their memory)."""
+        fl, _ = self._layouts
+        fw = self._fw
+        self._x = fl.view(fw, "x")
+        self._u_applied = fl.view(fw, "u_applied")
+        self._masses = fl.view(fw, "masses")
+        self._u_ring = fl.view(fw, "u_ring").reshape(-1, N_U)
+        self._y_ring = fl.view(fw, "y_ring").reshape(-1, N_Y)
+        self._noise_block = fl.view(fw, "noise").reshape(-1, N_Y)
+        self._drop_block = fl.view(fw, "drop")
 
     def __getstate__(self) -> dict:
-        # views would be copied apart from the buffer: rebuild them on load
+        # views would be copied apart from their array: rebuild them on load
         return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
 
     def __setstate__(self, state: dict) -> None:
@@ -265,7 +254,7 @@ class Simulator:
     @property
     def k(self) -> int:
         """Current sample index ``k``."""
-        return int(self._iw[_k.SIM_K])
+        return int(self._iw[IW_K])
 
     @property
     def t(self) -> float:
@@ -280,7 +269,7 @@ class Simulator:
     @property
     def mass(self) -> float:
         """True body mass in force over ``[t_k, t_{k+1})`` (kg)."""
-        return float(self._masses[self._iw[_k.SIM_J_MASS]])
+        return float(self._masses[self._iw[IW_J_MASS]])
 
     @property
     def applied_input(self) -> np.ndarray:
@@ -299,14 +288,14 @@ class Simulator:
         self._u_ring[:] = 0.0
         self._y_ring[:] = self.x0[:3]
         iw = self._iw
-        iw[_k.SIM_K] = 0
-        iw[_k.SIM_J_MASS] = 0
-        iw[_k.SIM_MISS] = 0
+        iw[IW_K] = 0
+        iw[IW_J_MASS] = 0
+        iw[IW_MISS] = 0
         # nothing to draw: never stop for a block
-        iw[_k.SIM_DRAWN] = 0 if self._noise_on or self._drop_on else _K_NEVER
+        iw[IW_DRAWN] = 0 if self._noise_on or self._drop_on else K_NEVER
         sim_advance_mass(iw)
         self._draw()
-        return sim_measure(self._buf, iw)
+        return sim_measure(self._fw, iw)
 
     def _draw(self) -> None:
         """Draw the next block of noise normals and dropout uniforms from the seeded streams."""
@@ -315,12 +304,12 @@ class Simulator:
         if self._drop_on:
             self._dropout_rng.random(out=self._drop_block)
         if self._noise_on or self._drop_on:
-            self._iw[_k.SIM_DRAWN] += self._block
+            self._iw[IW_DRAWN] += self._block
 
     def step(self, u: Sequence[float]) -> np.ndarray:
         """Apply ``u_k`` over one sample (after the actuator delay) and return ``y_{k+1}``."""
         if type(u) is np.ndarray and u.dtype is _F64 and u.shape == (2,):
-            y = sim_step(self._buf, u)
+            y = sim_step(self._fw, self._iw, u)
             if y is not None:
                 return y
         return self._step_checked(u)
@@ -330,6 +319,6 @@ class Simulator:
         u = np.asarray(u, dtype=np.float64)
         if u.shape != (2,) or not np.all(np.isfinite(u)):
             raise ValueError(f"u must be 2 finite numbers [tau_psi, tau_delta], got {u!r}")
-        if self.k + 1 >= self._iw[_k.SIM_DRAWN]:
+        if self.k + 1 >= self._iw[IW_DRAWN]:
             self._draw()
-        return sim_step(self._buf, u)
+        return sim_step(self._fw, self._iw, u)

@@ -172,3 +172,34 @@ def test_reference_generator_matches_vectorised(params):
 def test_reference_rejects_bad_profile(field):
     with pytest.raises(ValueError, match=field):
         Reference(**{field: -1.0})
+
+
+def test_work_arrays_follow_their_layout(params):
+    """Floats in a float64 array, integers in an int64 one, both laid out by name."""
+    from plant import sim_buffer as sb
+
+    sim = Simulator(params, mass=MassSchedule(6.0, ((0.002, 7.0),)), input_delay=2e-3,
+                    output_delay=1e-3, missing_samples=[4, 2], noise_power=1e-8)
+    fl, il = sim._layouts
+    fw, iw = sim._fw, sim._iw
+    assert fw.dtype == np.float64 and fw.shape == (fl.length,)
+    assert iw.dtype == np.int64 and iw.shape == (il.length,)
+    # the kernels' constant offsets are those of the heads of both layouts
+    for head, lay in ((sb.SIM_FLOAT, fl), (sb.SIM_INT, il)):
+        assert lay.names[:len(head.names)] == head.names
+        assert all(lay.offset(n) == head.offset(n) for n in head.names)
+    for region in sb.FLOAT_REGIONS:
+        assert iw[il.offset(f"off_{region}")] == fl.offset(region)
+    for region in sb.INT_REGIONS:
+        assert iw[il.offset(f"off_{region}")] == il.offset(region)
+    np.testing.assert_array_equal(fl.view(fw, "p"), params.as_array())
+    np.testing.assert_array_equal(fl.view(fw, "masses"), [6.0, 7.0])
+    np.testing.assert_array_equal(fl.view(fw, "noise_std"), np.full(3, np.sqrt(1e-8 / 1e-3)))
+    np.testing.assert_array_equal(il.view(iw, "steps"), [2, sb.K_NEVER])
+    np.testing.assert_array_equal(il.view(iw, "missed"), [2, 4, sb.K_NEVER])
+    assert [iw[il.offset(n)] for n in ("n_in", "n_out", "n_steps", "n_miss")] == [3, 2, 1, 2]
+    masses = []
+    for _ in range(3):
+        masses.append(sim.mass)
+        sim.step([0.0, 0.0])
+    assert masses == [6.0, 6.0, 7.0] and iw[sb.IW_K] == sim.k == 3
