@@ -7,6 +7,7 @@ import scipy.linalg
 from benchmarks.controller import TrackingController, control_law, isotropic_gains, lqr_gains
 from plant import RobotParams, linearize_upright
 from plant.kernels import plant_rhs
+from plant.numdiff import jacobian
 
 PARAMS = RobotParams()
 P = PARAMS.as_array()
@@ -20,29 +21,24 @@ def _rhs(X, u, mass):
     return plant_rhs(np.asarray(X, float), np.asarray(u, float), mass, P, NO_DIST, 0.0)
 
 
-def _upright_a4_b4(mass, h=1e-6):
+def _upright_a4_b4(mass):
     """``A4``, ``b4`` of §4 by central differences of the §2 model at rest (no controller)."""
-    A = np.zeros((6, 6))
-    for j in range(6):
-        d = np.zeros(6)
-        d[j] = h
-        A[:, j] = (_rhs(d, [0, 0], mass) - _rhs(-d, [0, 0], mass)) / (2 * h)
-    b = (_rhs(np.zeros(6), [h, 0], mass) - _rhs(np.zeros(6), [-h, 0], mass)) / (2 * h)
-    return A[np.ix_(XPSI, XPSI)], b[XPSI].reshape(4, 1)
+    J = jacobian(lambda v: _rhs(v[:6], v[6:], mass), np.zeros(8))  # v = [X (6), u (2)]
+    return J[np.ix_(XPSI, XPSI)], J[XPSI, 6].reshape(4, 1)
 
 
-def _closed_loop_jacobian(controller, mass, h=1e-6):
+def _closed_loop_jacobian(controller, mass):
     """Jacobian at rest of ``X' = f(X, u(X))`` with ``u`` from the controller on the oracle."""
+    torques = []
 
     def f(X):
         u = controller(X, mass, ZERO3, ZERO3, ZERO3)
+        torques.append(np.max(np.abs(u)))
         return _rhs(X, u, mass)
 
-    J = np.zeros((6, 6))
-    for j in range(6):
-        d = np.zeros(6)
-        d[j] = h
-        J[:, j] = (f(d) - f(-d)) / (2 * h)
+    J = jacobian(f, np.zeros(6))
+    # the difference steps stay where the law is smooth: well inside the saturation
+    assert max(torques) < 0.1 * controller.torque_limit
     return J
 
 
@@ -64,10 +60,10 @@ def test_lqr_gains_in_the_gplus_law_place_the_lqr_poles(mass):
     ctrl = TrackingController(PARAMS, "lqr")
     J = _closed_loop_jacobian(ctrl, mass)
     got = np.linalg.eigvals(J[np.ix_(XPSI, XPSI)])
-    np.testing.assert_allclose(_sorted(got), _sorted(expected), rtol=1e-5)
+    np.testing.assert_allclose(_sorted(got), _sorted(expected), rtol=1e-9)
     # (x, psi) and yaw decouple at rest; yaw gets Kp = 16, Kd = 8 (double pole at -4)
-    assert np.max(np.abs(J[np.ix_(XPSI, [2, 5])])) < 1e-6
-    np.testing.assert_allclose(J[5, [2, 5]], [-16.0, -8.0], rtol=1e-6)
+    assert np.max(np.abs(J[np.ix_(XPSI, [2, 5])])) < 1e-9
+    np.testing.assert_allclose(J[5, [2, 5]], [-16.0, -8.0], rtol=1e-9)
 
 
 @pytest.mark.parametrize("mass", [5.0, 6.0, 9.0])
@@ -86,7 +82,7 @@ def test_isotropic_gains_leave_one_unstable_pole_whatever_lambda(lam, mass):
     lin = linearize_upright(mass, PARAMS)
     g1, g2, a1, a2 = lin.g1, lin.g2, lin.a1, lin.a2
     expected = np.sqrt(g1 * (g1 * a2 - g2 * a1) / (g1 * g1 + g2 * g2))
-    assert unstable[0].real == pytest.approx(expected, rel=1e-5)
+    assert unstable[0].real == pytest.approx(expected, rel=1e-9)
 
 
 def test_isotropic_gains_are_lambda_squared_and_two_lambda():

@@ -15,6 +15,7 @@ from plant import (
     wheel_torques_to_inputs,
 )
 from plant.kernels import rk4_plant
+from plant.numdiff import jacobian
 
 TILTED_MOVING = np.array([0.3, 0.4, -0.2, 0.5, -1.0, 1.5])
 
@@ -111,27 +112,30 @@ def test_exactly_one_unstable_real_pitch_pole(params, mass):
 )
 def test_dynamics_dmass_matches_central_differences(params, mass, x):
     dF, dG = dynamics_dmass(x[:3], x[3:], mass, params)
-    h = 1e-6
-    Fp, Gp = dynamics(x[:3], x[3:], mass + h, params)
-    Fm, Gm = dynamics(x[:3], x[3:], mass - h, params)
-    np.testing.assert_allclose(dF, (Fp - Fm) / (2 * h), rtol=1e-6, atol=1e-8)
-    np.testing.assert_allclose(dG, (Gp - Gm) / (2 * h), rtol=1e-6, atol=1e-8)
+
+    def fg(m):
+        F, G = dynamics(x[:3], x[3:], m[0], params)
+        return np.concatenate([F, G.ravel()])
+
+    d_fd = jacobian(fg, np.array([mass]))[:, 0]
+    np.testing.assert_allclose(dF, d_fd[:3], rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(dG.ravel(), d_fd[3:], rtol=1e-8, atol=1e-9)
 
 
 @pytest.mark.parametrize("mass", [4.7, 6.0, 9.0])
 def test_linearisation_matches_finite_differences(params, mass):
     lin = linearize_upright(mass, params)
-    h = 1e-6
 
-    def f(z, tau):
+    def f(v):
+        """``z' = [x', psi', x'', psi'']`` at ``v = [z (4), tau_psi]``, yaw at rest."""
+        z, tau = v[:4], v[4]
         F, G = dynamics(np.array([z[0], z[1], 0.0]), np.array([z[2], z[3], 0.0]), mass, params)
         acc = F + G @ np.array([tau, 0.0])
         return np.array([z[2], z[3], acc[0], acc[1]])
 
-    A_fd = np.column_stack([(f(h * e, 0.0) - f(-h * e, 0.0)) / (2 * h) for e in np.eye(4)])
-    B_fd = (f(np.zeros(4), h) - f(np.zeros(4), -h)) / (2 * h)
-    np.testing.assert_allclose(lin.A, A_fd, rtol=1e-6, atol=1e-8)
-    np.testing.assert_allclose(lin.B[:, 0], B_fd, rtol=1e-6, atol=1e-8)
+    J = jacobian(f, np.zeros(5))
+    np.testing.assert_allclose(lin.A, J[:, :4], rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(lin.B[:, 0], J[:, 4], rtol=1e-8, atol=1e-10)
     G = dynamics(np.zeros(3), np.zeros(3), mass, params)[1]
     assert (lin.g1, lin.g2) == pytest.approx((G[0, 0], G[1, 0]), rel=1e-12)
 
