@@ -29,6 +29,7 @@ from __future__ import annotations
 import sys
 import types
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -132,9 +133,14 @@ def _label(benchmark: Any, group: str, target: str, impl: str) -> None:
 
 @pytest.fixture(scope="session", autouse=True)
 def _json_folder(request: pytest.FixtureRequest) -> None:
-    """Create the folder of ``--benchmark-json`` (pytest-benchmark does not)."""
+    """Create the folder of ``--benchmark-json`` when pytest-benchmark takes it as a path.
+
+    pytest-benchmark 5.2 opens the file while parsing the arguments (its folder must exist
+    then: ``tox -e benchmark`` creates it first); later versions take a path, whose folder is
+    made here.
+    """
     path = request.config.getoption("benchmark_json", None)
-    if path is not None:
+    if isinstance(path, Path):
         path.parent.mkdir(parents=True, exist_ok=True)
 
 
