@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Literal
 
@@ -83,6 +84,20 @@ def lqr_gains(
     return kp, kd
 
 
+@functools.lru_cache(maxsize=8192)
+def _lqr_gains_shared(mass: float, params: RobotParams) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`lqr_gains` with the default weights, computed once per process and mass.
+
+    The design (scipy's CARE, about 10 ms) is the same for every run of a batch at the same
+    grid mass and parameters, so it is shared across the controllers of a process; the arrays
+    are read-only so that no caller can change the shared values.
+    """
+    kp, kd = lqr_gains(mass, params)
+    kp.flags.writeable = False
+    kd.flags.writeable = False
+    return kp, kd
+
+
 def isotropic_gains(lam: float) -> tuple[np.ndarray, np.ndarray]:
     """The paper's literal gains ``Kp = λ² I``, ``Kd = 2 λ I`` (§4): they do not stabilise."""
     return np.full(3, lam * lam), np.full(3, 2.0 * lam)
@@ -152,7 +167,7 @@ class TrackingController:
         key = round(self.clip_mass(mass) / self.mass_grid)
         if key not in self._cache:
             grid_mass = self.clip_mass(key * self.mass_grid)
-            self._cache[key] = lqr_gains(grid_mass, self.params)
+            self._cache[key] = _lqr_gains_shared(grid_mass, self.params)
         return self._cache[key]
 
     def __call__(

@@ -165,3 +165,15 @@ def test_packed_constants_follow_their_layout():
     q_r, qd_r, qdd_r = np.array([0.2, 0.0, 0.3]), np.array([0.5, 0.0, 0.1]), np.full(3, 0.05)
     np.testing.assert_array_equal(control_step(X, 6.0, q_r, qd_r, qdd_r, c),
                                   control_law(X, 6.0, q_r, qd_r, qdd_r, kp, kd, P, 7.0))
+
+
+def test_lqr_gains_are_designed_once_per_process_and_equal_a_fresh_design():
+    params = RobotParams()
+    a, b = TrackingController(params), TrackingController(params)
+    ga, gb = a.gains_at(6.01), b.gains_at(6.01)
+    assert ga[0] is gb[0] and ga[1] is gb[1]  # one design shared by both controllers
+    fresh = lqr_gains(a.clip_mass(round(6.01 / a.mass_grid) * a.mass_grid), params)
+    np.testing.assert_array_equal(ga[0], fresh[0])
+    np.testing.assert_array_equal(ga[1], fresh[1])
+    with pytest.raises(ValueError):
+        ga[0][0] = 0.0  # the shared arrays cannot be changed by a caller
