@@ -15,6 +15,7 @@ from typing import Any
 
 import pandas as pd
 
+from benchmarks.metrics import METRIC_BY_NAME
 from benchmarks.results import read_manifest, read_results
 from plant import RobotParams
 from reports import claims as claims_mod
@@ -22,12 +23,15 @@ from reports.claims import ClaimResult, ControllerRow
 from reports.figures import FigureEntry, SeriesStore, make_figures
 from reports.tables import (
     MODE_TITLES,
+    SUMMARY,
     case_table,
     failed_runs_table,
     fmt,
+    legend,
     markdown_table,
     nees_table,
     ordered,
+    shown_metrics,
     summary_table,
 )
 
@@ -137,10 +141,8 @@ def section_summary(df: pd.DataFrame) -> list[str]:
     """§3 of the report: headline metrics per case and estimator, one table per mode."""
     lines = [f"## {SECTIONS[2]}", "",
              "Mean ± std over the seeds whose status is ok (std only with several seeds); "
-             "`ok/total` counts every run. x RMS is the RMS of x - x_r, abs psi max the largest "
-             "pitch, mass err end the final |rhô - M| / M, mass settle the last time rhô leaves "
-             "the ±2 % band (∞: outside it at the end), µs/update the mean compute time of one "
-             "estimator update (§8).", ""]
+             "`ok/total` counts every run. The columns (§8):", "",
+             *legend(METRIC_BY_NAME[m] for m in SUMMARY), ""]
     for mode in ordered(df["mode"]):
         table = summary_table(df, mode)
         if table:
@@ -218,8 +220,8 @@ def section_cases(df: pd.DataFrame, manifest: Mapping[str, Any]) -> list[str]:
     """§7 of the report: every metric column, mean ± std over the ok seeds, per case and mode."""
     lines = [f"## {SECTIONS[6]}", "",
              "Every metric column of `results.csv` (§8): mean ± std over the seeds with status "
-             "ok. Velocity errors are taken for t >= 1 s, the mass RMS error for t >= 5 s, the "
-             "mass std for t >= 10 s; NEES only for estimators with a covariance.", ""]
+             "ok. The metrics, their units and the samples they are taken over:", "",
+             *legend(shown_metrics(df)), ""]
     descr = {v.get("name", k): v.get("description", "")
              for k, v in (manifest.get("cases") or {}).items()}
     for case in ordered(df["case"]):

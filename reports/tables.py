@@ -13,27 +13,36 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 import pandas as pd
 
-from benchmarks.metrics import METRICS
+from benchmarks.metrics import METRIC_BY_NAME, METRIC_LIST, Metric
 
-#: Unit of every §8 metric column of ``results.csv``.
-METRIC_UNITS: dict[str, str] = {
-    "track_x_rms": "m", "track_x_max": "m", "psi_rms": "rad", "psi_max": "rad",
-    "track_delta_rms": "rad", "track_delta_max": "rad",
-    "vel_x_rms": "m/s", "vel_psi_rms": "rad/s", "vel_delta_rms": "rad/s",
-    "mass_final_err_kg": "kg", "mass_final_err_pct": "%", "mass_rms_err": "kg",
-    "mass_settle_s": "s", "mass_std_after10": "kg",
-    "tau_psi_rms": "N m", "tau_psi_max": "N m", "tau_delta_rms": "N m", "tau_delta_max": "N m",
-    "update_us_mean": "µs", "update_us_p95": "µs", "nan_samples": "samples", "nees_mean": "-",
-}
-#: Headline columns of the summary table (§8) and their headers.
-SUMMARY: tuple[tuple[str, str], ...] = (
-    ("track_x_rms", "x RMS (m)"),
-    ("psi_max", "abs psi max (rad)"),
-    ("mass_final_err_pct", "mass err end (%)"),
-    ("mass_settle_s", "mass settle (s)"),
-    ("update_us_mean", "µs/update"),
-)
+#: Headline metrics of the summary table (§8), in column order.
+SUMMARY: tuple[str, ...] = ("track_x_rms", "psi_max", "mass_end_err_pct", "mass_final_err_pct",
+                            "mass_settle_s", "update_us_mean")
 MODE_TITLES: dict[str, str] = {"closed": "closed loop", "shadow": "shadow"}
+
+
+def heading(metric: Metric | str) -> str:
+    """Column heading of a metric: its title and unit (``x RMS (m)``) from its record.
+
+    The unit is not repeated when the title already says it (``mass err end (%)``,
+    ``µs/update``) and left out for pure numbers (unit ``-``). A name without a record
+    (a column of a newer or older suite) is its own heading.
+    """
+    m = METRIC_BY_NAME.get(metric) if isinstance(metric, str) else metric
+    if m is None:
+        return str(metric)
+    says_unit = m.title.endswith(f"({m.unit})") or m.title.startswith(f"{m.unit}/")
+    return m.title if says_unit or m.unit == "-" else f"{m.title} ({m.unit})"
+
+
+def shown_metrics(df: pd.DataFrame) -> list[Metric]:
+    """The metric records of the columns of ``df``, in the records' order."""
+    return [m for m in METRIC_LIST if m.name in df.columns]
+
+
+def legend(metrics: Iterable[Metric]) -> list[str]:
+    """One markdown list line per metric: title, column, unit, window and what it measures."""
+    return [f"- **{m.title}** (`{m.name}`, {m.unit}, {m.window}): {m.doc}" for m in metrics]
 
 
 def escape(cell: object) -> str:
@@ -144,15 +153,16 @@ def summary_table(df: pd.DataFrame, mode: str) -> str | None:
             group = in_case[in_case["estimator"].astype(str) == est]
             ok = group[group["status"].astype(str) == "ok"]
             rows.append([case, est, status_counts(group),
-                         *(mean_std(ok[col]) if col in ok else "—" for col, _ in SUMMARY)])
-    header = ["case", "estimator", "ok/total", *(title for _, title in SUMMARY)]
+                         *(mean_std(ok[col]) if col in ok else "—" for col in SUMMARY)])
+    header = ["case", "estimator", "ok/total", *(heading(col) for col in SUMMARY)]
     return markdown_table(header, rows, ["l", "l", *["r"] * (len(header) - 2)])
 
 
 def case_table(df: pd.DataFrame, case: str, mode: str) -> str | None:
     """Every metric of ``results.csv`` (rows) per estimator (columns) of one case and mode.
 
-    Cells are mean ± std over the ok seeds. ``None`` when there is no such row.
+    Rows are named by the metric records (title, column, unit); cells are mean ± std over the
+    ok seeds. ``None`` when there is no such row.
     """
     sub = df[(df["case"].astype(str) == case) & (df["mode"].astype(str) == mode)]
     if sub.empty:
@@ -160,12 +170,12 @@ def case_table(df: pd.DataFrame, case: str, mode: str) -> str | None:
     ests = ordered(sub["estimator"])
     groups = {e: sub[sub["estimator"].astype(str) == e] for e in ests}
     oks = {e: g[g["status"].astype(str) == "ok"] for e, g in groups.items()}
-    metrics = [m for m in METRICS if m in df.columns]
-    rows: list[list[object]] = [["status (ok/total)", "", *(status_counts(groups[e])
-                                                          for e in ests)]]
-    for m in metrics:
-        rows.append([m, METRIC_UNITS.get(m, ""), *(mean_std(oks[e][m]) for e in ests)])
-    return markdown_table(["metric", "unit", *ests], rows, ["l", "l", *["r"] * len(ests)])
+    rows: list[list[object]] = [["status (ok/total)", "", "", *(status_counts(groups[e])
+                                                              for e in ests)]]
+    for m in shown_metrics(df):
+        rows.append([m.title, f"`{m.name}`", m.unit, *(mean_std(oks[e][m.name]) for e in ests)])
+    return markdown_table(["metric", "column", "unit", *ests], rows,
+                          ["l", "l", "l", *["r"] * len(ests)])
 
 
 def failed_runs_table(df: pd.DataFrame) -> str | None:

@@ -7,8 +7,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import reports.tables as tables_mod
 from benchmarks.cli import main
-from benchmarks.metrics import METRICS
+from benchmarks.metrics import METRIC_BY_NAME, METRICS
 from benchmarks.results import COLUMNS
 from plant import RobotParams
 from reports.claims import (
@@ -28,7 +29,7 @@ from reports.claims import (
 )
 from reports.figures import derived_estimates, estimator_colors, new_figure, save_figure
 from reports.report import SECTIONS, build_report
-from reports.tables import markdown_table, mean_std, nees_bounds
+from reports.tables import SUMMARY, heading, markdown_table, mean_std, nees_bounds
 
 PNG = b"\x89PNG\r\n\x1a\n"
 # named "nominal" so that the paper's nominal figures (Figs 2-10) are drawn
@@ -98,6 +99,24 @@ def test_report_controller_finding(report):
     section = text.split(f"## {SECTIONS[4]}")[1].split("\n## ")[0]
     assert section.count("| isotropic |") == 4 and "| lqr |" in section
     assert section.count("diverged at t =") == 4
+
+
+def test_metric_headings_and_legend_come_from_the_records(report):
+    _, text = report
+    assert not hasattr(tables_mod, "METRIC_UNITS")
+    summary = text.split(f"\n## {SECTIONS[2]}\n")[1].split("\n## ")[0]
+    assert "| case | estimator | ok/total | " + " | ".join(heading(m) for m in SUMMARY) \
+        in summary
+    for m in SUMMARY:
+        rec = METRIC_BY_NAME[m]
+        assert f"- **{rec.title}** (`{m}`, {rec.unit}, {rec.window}): {rec.doc}" in summary
+    cases = text.split(f"\n## {SECTIONS[6]}\n")[1].split("\n## ")[0]
+    for rec in METRIC_BY_NAME.values():
+        assert f"- **{rec.title}** (`{rec.name}`, {rec.unit}, {rec.window}): {rec.doc}" in cases
+        assert f"| {rec.title} | `{rec.name}` | {rec.unit} |" in cases
+    assert heading("track_x_rms") == "x RMS (m)" and heading("update_us_mean") == "µs/update"
+    assert heading("mass_final_err_pct") == "mass err end (%)"
+    assert heading("nees_mean") == "mean NEES" and heading("no_such_column") == "no_such_column"
 
 
 def test_report_of_an_empty_folder(tmp_path):
