@@ -8,13 +8,14 @@ working does not hold when one of its runs did not finish (status not ok).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
 from benchmarks.metrics import VEL_FROM
+from benchmarks.series import RunSeries
 
 HOLDS = "holds"
 FAILS = "does not hold"
@@ -31,8 +32,8 @@ DELAY_TRACK_REL = 0.20   # -        (C5) |x RMS(delay) / x RMS(nominal) - 1|
 MASS_ERR_C5 = MASS_ERR_C3  # %     (C5)
 MASS_ERR_C6 = 2.0        # %        (C6) above this (or status not ok) joint estimation failed
 
-#: ``(case, estimator, mode, seed) -> series`` (arrays of a ``series/*.npz``) or ``None``.
-SeriesLoader = Callable[[str, str, str, int], Mapping[str, np.ndarray] | None]
+#: ``(case, estimator label, mode, seed) -> series`` or ``None`` (absent or unreadable).
+SeriesLoader = Callable[[str, str, str, int], RunSeries | None]
 
 
 @dataclass(frozen=True)
@@ -119,10 +120,9 @@ def claim_c1(df: pd.DataFrame, estimator: str = "ahgo", case: str = "nominal") -
     return ClaimResult("C1", statement, definition, measured, HOLDS if ok else FAILS)
 
 
-def true_velocity_rms(series: Mapping[str, np.ndarray], t_from: float = VEL_FROM) -> np.ndarray:
+def true_velocity_rms(series: RunSeries, t_from: float = VEL_FROM) -> np.ndarray:
     """RMS of the true velocities ``[x', psi', delta']`` for ``t >= t_from`` (§8), shape (3,)."""
-    t = np.asarray(series["t"], dtype=float)
-    v = np.asarray(series["x"], dtype=float)[t >= t_from, 3:6]
+    v = series.x[series.t >= t_from, 3:6]
     v = v[np.all(np.isfinite(v), axis=1)]
     if v.size == 0:
         return np.full(3, np.nan)

@@ -26,11 +26,12 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from benchmarks.results import series_path
+from benchmarks.series import RunSeries
 from plant import RobotParams
 from plant._jit import jit
+from plant.errors import ResultsError
 from plant.kernels import inertias
 
-Series = Mapping[str, np.ndarray]
 DPI = 100
 #: Colours of the estimators known in advance; others get the remaining tab10 colours.
 FIXED_COLORS: dict[str, str] = {
@@ -60,29 +61,35 @@ class FigureEntry:
 
 
 class SeriesStore:
-    """Load (and cache) ``series/<case>__<estimator>__<mode>__<seed>.npz`` as float64 arrays.
+    """Load (and cache) ``series/<case>__<estimator>__<mode>__<seed>.npz`` as :class:`RunSeries`.
 
-    Calling it with ``(case, estimator, mode, seed)`` returns the arrays, or ``None`` when the
-    file is absent or unreadable; it is a :data:`reports.claims.SeriesLoader`.
+    Calling it with ``(case, estimator label, mode, seed)`` returns the series, or ``None``
+    when the file is absent or unreadable (:meth:`problem` then says why); it is a
+    :data:`reports.claims.SeriesLoader`.
     """
 
     def __init__(self, results_dir: Path) -> None:
         self.results_dir = Path(results_dir)
-        self._cache: dict[tuple[str, str, str, int], dict[str, np.ndarray] | None] = {}
+        self._cache: dict[tuple[str, str, str, int], RunSeries | ResultsError] = {}
 
-    def __call__(self, case: str, estimator: str, mode: str,
-                 seed: int) -> dict[str, np.ndarray] | None:
-        """The series of one run, or ``None``."""
+    def _load(self, case: str, estimator: str, mode: str, seed: int) -> RunSeries | ResultsError:
         key = (str(case), str(estimator), str(mode), int(seed))
         if key not in self._cache:
-            path = series_path(self.results_dir, *key)
             try:
-                with np.load(path) as data:
-                    self._cache[key] = {k: np.asarray(data[k], dtype=np.float64)
-                                        for k in data.files}
-            except (OSError, ValueError, KeyError):
-                self._cache[key] = None
+                self._cache[key] = RunSeries.load(series_path(self.results_dir, *key))
+            except ResultsError as exc:
+                self._cache[key] = exc
         return self._cache[key]
+
+    def __call__(self, case: str, estimator: str, mode: str, seed: int) -> RunSeries | None:
+        """The series of one run, or ``None``."""
+        s = self._load(case, estimator, mode, seed)
+        return s if isinstance(s, RunSeries) else None
+
+    def problem(self, case: str, estimator: str, mode: str, seed: int) -> str:
+        """Why the series of one run is not available (``""`` when it is)."""
+        s = self._load(case, estimator, mode, seed)
+        return "" if isinstance(s, RunSeries) else str(s)
 
 
 def estimator_colors(labels: Sequence[str]) -> dict[str, str]:
@@ -183,11 +190,11 @@ def _mass_limits(ax: Axes, curves: Sequence[np.ndarray], truth: np.ndarray) -> N
 # ---------------------------------------------------------------------- paper figures 2-10
 
 
-Builder = Callable[[], Figure | str]
+Builder = Callable[[], Figure]
 
 
-def _paper_nominal(s: Series, label: str, color: str, params: RobotParams) -> dict[str, Builder]:
-    t, x, xh, qr, qdr = s["t"], s["x"], s["x_hat"], s["q_r"], s["qd_r"]
+def _paper_nominal(s: RunSeries, label: str, color: str, params: RobotParams) -> dict[str, Builder]:
+    t, x, xh, qr, qdr = s.t, s.x, s.x_hat, s.q_r, s.qd_r
     est = {"color": color, "lw": 1.2, "label": f"estimate ({label})"}
     true = {"color": "black", "lw": 1.2, "label": "true"}
 
@@ -227,22 +234,22 @@ def _paper_nominal(s: Series, label: str, color: str, params: RobotParams) -> di
 
     def fig08() -> Figure:
         fig, (ax,) = new_figure()
-        ax.plot(t, s["mass"], **TRUTH, label="true M")
-        ax.plot(t, s["mass_hat"], color=color, lw=1.4, label=f"rhô ({label})")
-        _mass_limits(ax, [s["mass_hat"]], s["mass"])
+        ax.plot(t, s.mass, **TRUTH, label="true M")
+        ax.plot(t, s.mass_hat, color=color, lw=1.4, label=f"rhô ({label})")
+        _mass_limits(ax, [s.mass_hat], s.mass)
         _finish(ax, "body mass (kg)", "Fig. 8: mass estimate rhô and true M")
         return fig
 
     def fig09() -> Figure:
         fig, axes = new_figure(2, height=2.4)
-        axes[0].plot(t, s["u"][:, 0], color=color, lw=1.0, label="tau_psi")
+        axes[0].plot(t, s.u[:, 0], color=color, lw=1.0, label="tau_psi")
         _finish(axes[0], "tau_psi (N m)", "Fig. 9: control inputs")
-        axes[1].plot(t, s["u"][:, 1], color=color, lw=1.0, label="tau_delta")
+        axes[1].plot(t, s.u[:, 1], color=color, lw=1.0, label="tau_delta")
         _finish(axes[1], "tau_delta (N m)")
         return fig
 
     def fig10() -> Figure:
-        d = derived_estimates(xh, s["mass_hat"], x, s["mass"], params)
+        d = derived_estimates(xh, s.mass_hat, x, s.mass, params)
         fig, axes = new_figure(2, height=2.4)
         axes[0].plot(t, d["I3"], **TRUTH, label="true I3(psi, M)")
         axes[0].plot(t, d["I3_hat"], color=color, lw=1.2, label="Î3 = I3(psî, rhô)")
@@ -285,39 +292,39 @@ def _z(i: int, curves: Mapping[str, object]) -> float:
     return 2.0 + len(curves) - i
 
 
-def _tracking_errors(axes: Sequence[Axes], curves: Mapping[str, tuple[Series, str]],
+def _tracking_errors(axes: Sequence[Axes], curves: Mapping[str, tuple[RunSeries, str]],
                      title: str) -> None:
     for i, (lab, (s, color)) in enumerate(curves.items()):
-        e = s["x"][:, :3] - s["q_r"]
+        e = s.x[:, :3] - s.q_r
         kw = {"color": color, "lw": 1.0, "label": lab, "zorder": _z(i, curves)}
-        axes[0].plot(s["t"], e[:, 0], **kw)
-        axes[1].plot(s["t"], s["x"][:, 1], **kw)
-        axes[2].plot(s["t"], e[:, 2], **kw)
+        axes[0].plot(s.t, e[:, 0], **kw)
+        axes[1].plot(s.t, s.x[:, 1], **kw)
+        axes[2].plot(s.t, e[:, 2], **kw)
     _finish(axes[0], "x - x_r (m)", title)
     _finish(axes[1], "psi (rad)", legend=False)
     _finish(axes[2], "delta - delta_r (rad)", legend=False)
 
 
-def _masses(ax: Axes, curves: Mapping[str, tuple[Series, str]], title: str) -> None:
+def _masses(ax: Axes, curves: Mapping[str, tuple[RunSeries, str]], title: str) -> None:
     truth = next(iter(curves.values()))[0]
-    ax.plot(truth["t"], truth["mass"], **TRUTH, label="true M")
+    ax.plot(truth.t, truth.mass, **TRUTH, label="true M")
     for i, (lab, (s, color)) in enumerate(curves.items()):
-        ax.plot(s["t"], s["mass_hat"], color=color, lw=1.0, label=lab, alpha=0.9,
+        ax.plot(s.t, s.mass_hat, color=color, lw=1.0, label=lab, alpha=0.9,
                 zorder=_z(i, curves))
-    _mass_limits(ax, [s["mass_hat"] for s, _ in curves.values()], truth["mass"])
+    _mass_limits(ax, [s.mass_hat for s, _ in curves.values()], truth.mass)
     _finish(ax, "body mass (kg)", title)
 
 
-def _inputs(axes: Sequence[Axes], curves: Mapping[str, tuple[Series, str]], title: str) -> None:
+def _inputs(axes: Sequence[Axes], curves: Mapping[str, tuple[RunSeries, str]], title: str) -> None:
     for i, (lab, (s, color)) in enumerate(curves.items()):
         kw = {"color": color, "lw": 0.8, "label": lab, "alpha": 0.85, "zorder": _z(i, curves)}
-        axes[0].plot(s["t"], s["u"][:, 0], **kw)
-        axes[1].plot(s["t"], s["u"][:, 1], **kw)
+        axes[0].plot(s.t, s.u[:, 0], **kw)
+        axes[1].plot(s.t, s.u[:, 1], **kw)
     _finish(axes[0], "tau_psi (N m)", title)
     _finish(axes[1], "tau_delta (N m)", legend=False)
 
 
-def _group_builders(curves: Mapping[str, tuple[Series, str]], what: str,
+def _group_builders(curves: Mapping[str, tuple[RunSeries, str]], what: str,
                     figs: tuple[int, int, int], split_mass: bool = False) -> dict[str, Builder]:
     """Tracking, mass and input figures of a group of runs (paper Figs 11–13 and 14–16).
 
@@ -384,18 +391,15 @@ def make_figures(df: pd.DataFrame, store: SeriesStore, fig_dir: Path,
     colors = estimator_colors(labels)
     entries: list[FigureEntry] = []
 
-    def get(case: str, est: str, mode: str) -> Series | None:
+    def get(case: str, est: str, mode: str) -> RunSeries | None:
         return store(case, est, mode, first_seed(df, case, est, mode))
 
     def emit(name: str, caption: str, group: str, build: Builder | None, why: str = "") -> None:
         if build is None:
             entries.append(FigureEntry(name, caption, group, None, why))
             return
-        fig = build()
-        if isinstance(fig, str):
-            entries.append(FigureEntry(name, caption, group, None, fig))
-            return
-        entries.append(FigureEntry(name, caption, group, save_figure(fig, fig_dir / f"{name}.png")))
+        entries.append(FigureEntry(name, caption, group,
+                                   save_figure(build(), fig_dir / f"{name}.png")))
 
     # nominal, Figs 2-10
     nominal = get("nominal", estimator, "closed")
@@ -407,7 +411,7 @@ def make_figures(df: pd.DataFrame, store: SeriesStore, fig_dir: Path,
              builders.get(name), f"series of nominal/{estimator}/closed missing")
 
     # disturbance + noise, Figs 11-13
-    noise: dict[str, tuple[Series, str]] = {}
+    noise: dict[str, tuple[RunSeries, str]] = {}
     for est, theta in ((estimator, 10), (high_gain, 20)):
         s = get("disturbance_noise", est, "closed")
         if s is not None:
@@ -425,7 +429,7 @@ def make_figures(df: pd.DataFrame, store: SeriesStore, fig_dir: Path,
          "paper", group.get("inputs"), why)
 
     # delays, Figs 14-16
-    delay: dict[str, tuple[Series, str]] = {}
+    delay: dict[str, tuple[RunSeries, str]] = {}
     for case in ("nominal", "delay_5ms", "delay_10ms"):
         s = get(case, estimator, "closed")
         if s is not None:
@@ -458,7 +462,7 @@ def make_figures(df: pd.DataFrame, store: SeriesStore, fig_dir: Path,
         def cmp_track(case: str = case, closed: dict = closed) -> Figure:
             fig, (ax,) = new_figure()
             for i, (lab, (s, c)) in enumerate(closed.items()):
-                ax.plot(s["t"], s["x"][:, 0] - s["q_r"][:, 0], color=c, lw=1.0, label=lab,
+                ax.plot(s.t, s.x[:, 0] - s.q_r[:, 0], color=c, lw=1.0, label=lab,
                         zorder=_z(i, closed))
             _finish(ax, "x - x_r (m)", f"{case}: tracking error x - x_r, closed loop")
             return fig

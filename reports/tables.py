@@ -8,12 +8,13 @@ cover the part before divergence and are not comparable; such runs are counted i
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 import pandas as pd
 
 from benchmarks.metrics import METRIC_BY_NAME, METRIC_LIST, Metric
+from benchmarks.series import RunSeries
 
 #: Headline metrics of the summary table (§8), in column order.
 SUMMARY: tuple[str, ...] = ("track_x_rms", "psi_max", "mass_end_err_pct", "mass_final_err_pct",
@@ -205,10 +206,11 @@ def nees_bounds(n_seeds: int, dof: int = NEES_DOF, level: float = 0.95) -> tuple
     return float(chi2.ppf(a, n * dof) / n), float(chi2.ppf(1.0 - a, n * dof) / n)
 
 
-def nees_table(df: pd.DataFrame, load_series) -> str | None:
+def nees_table(df: pd.DataFrame,
+               load_series: Callable[[str, str, str, int], RunSeries | None]) -> str | None:
     """Seed-averaged NEES per (case, estimator, mode) against its chi-square bounds (§8).
 
-    ``load_series(case, estimator, mode, seed)`` returns a run's arrays or ``None``; only runs
+    ``load_series(case, estimator, mode, seed)`` returns a run's series or ``None``; only runs
     whose series hold ``nees`` count. Returns ``None`` when no run has one.
     """
     rows = []
@@ -216,8 +218,8 @@ def nees_table(df: pd.DataFrame, load_series) -> str | None:
         curves = []
         for seed in sorted(int(s) for s in group["seed"]):
             s = load_series(str(case), str(est), str(mode), seed)
-            if s is not None and "nees" in s:
-                curves.append(np.asarray(s["nees"], dtype=float))
+            if s is not None and s.nees is not None:
+                curves.append(s.nees)
         if not curves:
             continue
         n = min(len(c) for c in curves)

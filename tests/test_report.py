@@ -2,6 +2,7 @@
 
 import math
 import re
+import shutil
 
 import numpy as np
 import pandas as pd
@@ -10,7 +11,8 @@ import pytest
 import reports.tables as tables_mod
 from benchmarks.cli import main
 from benchmarks.metrics import METRIC_BY_NAME, METRICS
-from benchmarks.results import COLUMNS
+from benchmarks.results import COLUMNS, series_path
+from benchmarks.series import RunSeries
 from plant import RobotParams
 from reports.claims import (
     FAILS,
@@ -27,7 +29,13 @@ from reports.claims import (
     closed_loop_eigenvalues,
     true_velocity_rms,
 )
-from reports.figures import derived_estimates, estimator_colors, new_figure, save_figure
+from reports.figures import (
+    SeriesStore,
+    derived_estimates,
+    estimator_colors,
+    new_figure,
+    save_figure,
+)
 from reports.report import SECTIONS, build_report
 from reports.tables import SUMMARY, heading, markdown_table, mean_std, nees_bounds
 
@@ -157,11 +165,14 @@ def test_c1_holds_fails_and_not_measured():
     assert claim_c1(frame(row("nominal", "hgo", "closed"))).verdict == NOT_MEASURED
 
 
-def _series(velocity):
+def _series(velocity) -> RunSeries:
     t = np.linspace(0.0, 5.0, 501)
-    x = np.zeros((t.size, 6))
+    n = t.size
+    x = np.zeros((n, 6))
     x[:, 3:] = velocity
-    return {"t": t, "x": x}
+    z3 = np.zeros((n, 3))
+    return RunSeries(t=t, x=x, mass=np.full(n, 6.0), u=np.zeros((n, 2)), y=z3, x_hat=x,
+                     mass_hat=np.full(n, 6.0), q_r=z3, qd_r=z3, qdd_r=z3)
 
 
 def test_c2_uses_the_true_velocity_rms_of_the_series():
@@ -248,6 +259,21 @@ def test_closed_loop_eigenvalues_isotropic_unstable_lqr_stable():
 
 
 # ------------------------------------------------------------------------ tables, figures
+
+
+def test_series_store_gives_run_series_or_the_reason(report, tmp_path):
+    folder = shutil.copytree(report[0].parent.parent / "results", tmp_path / "s")
+    store = SeriesStore(folder)
+    s = store("nominal", "ahgo", "closed", 0)
+    assert isinstance(s, RunSeries) and s.x.shape == (s.n, 6) and s.x.dtype == np.float64
+    assert store.problem("nominal", "ahgo", "closed", 0) == ""
+    series_path(folder, "nominal", "hgo", "closed", 0).write_bytes(b"not a zip")
+    assert store("nominal", "hgo", "closed", 0) is None
+    assert "not a readable series file" in store.problem("nominal", "hgo", "closed", 0)
+    assert store("nominal", "ekf", "closed", 0) is None
+    assert "no such series file" in store.problem("nominal", "ekf", "closed", 0)
+
+
 
 
 def test_markdown_table_and_cells():
