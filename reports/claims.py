@@ -1,9 +1,11 @@
-"""The paper's qualitative claims (model.md §9) and the controller finding (§4), measured.
+"""The paper's qualitative claims (model.md §9), measured on a results table.
 
-Every claim is a pure function of the results table (``results.csv`` as a DataFrame) and, for
-C2, of the saved time series; it returns a :class:`ClaimResult` whose verdict is ``holds``,
-``does not hold`` or ``not measured`` (some row it needs is absent). A claim about a method
-working does not hold when one of its runs did not finish (status not ok).
+Every claim is declared once as a :class:`Claim`: its statement, the quantitative test, the
+runs it needs (:class:`reports.rows.RowSpec`: case, estimator name and options, mode) and the
+function that judges their rows. A claim is evaluated only when every run it needs has rows;
+otherwise :func:`evaluate_claims` lists it as not evaluated with the runs that are absent. A
+claim about a method working does not hold when one of its runs did not finish (status not
+ok).
 """
 
 from __future__ import annotations
@@ -14,18 +16,20 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from benchmarks.metrics import VEL_FROM
+from benchmarks.metrics import MASS_END_WINDOW, VEL_FROM
 from benchmarks.series import RunSeries
+from reports.rows import RowSpec, select
 
 HOLDS = "holds"
 FAILS = "does not hold"
+#: Verdict when the rows are present but a saved series the test needs is not.
 NOT_MEASURED = "not measured"
 
 #: Thresholds of the claims (model.md §9 made quantitative).
 TRACK_X_RMS_MAX = 0.1    # m        (C1, C4)
 PSI_MAX_MAX = 0.1        # rad      (C1, C4)
 VEL_REL_MAX = 0.10       # -        (C2) velocity error RMS / true velocity RMS
-MASS_ERR_C3 = 1.0        # %        (C3)
+MASS_ERR_C3 = 1.0        # %        (C3) mass_end_err_pct: mean over the last 2 s
 DELAY_TRACK_REL = 0.20   # -        (C5) |x RMS(delay) / x RMS(nominal) - 1|
 #: C5 "barely changes rhô" uses the C3 convergence criterion: with a looser bound (5 % once)
 #: the claim held while delay_10ms raised the final mass error from 0.07 % to 4.6 %.
@@ -34,6 +38,34 @@ MASS_ERR_C6 = 2.0        # %        (C6) above this (or status not ok) joint est
 
 #: ``(case, estimator label, mode, seed) -> series`` or ``None`` (absent or unreadable).
 SeriesLoader = Callable[[str, str, str, int], RunSeries | None]
+#: A claim's test: the rows of each of its runs (in :attr:`Claim.rows` order, each non-empty)
+#: and the series loader -> ``(measured, verdict)``.
+ClaimTest = Callable[[Sequence[pd.DataFrame], SeriesLoader], tuple[str, str]]
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim of §9, declared with the runs it needs and its test.
+
+    Attributes
+    ----------
+    id : str
+        ``"C1"`` ... ``"C6"``, ``"C6 (UKF)"``.
+    statement : str
+        What the paper claims (§9).
+    definition : str
+        The quantitative test, in words (the report's "test" column).
+    rows : tuple of RowSpec
+        The runs the test needs.
+    test : ClaimTest
+        Judges the rows of :attr:`rows`.
+    """
+
+    id: str
+    statement: str
+    definition: str
+    rows: tuple[RowSpec, ...]
+    test: ClaimTest
 
 
 @dataclass(frozen=True)
@@ -49,9 +81,9 @@ class ClaimResult:
     definition : str
         The quantitative test applied here.
     measured : str
-        The measured numbers (or what is missing).
+        The measured numbers.
     verdict : str
-        :data:`HOLDS`, :data:`FAILS` or :data:`NOT_MEASURED`.
+        :data:`HOLDS`, :data:`FAILS` or :data:`NOT_MEASURED` (a saved series is missing).
     """
 
     claim: str
@@ -61,13 +93,20 @@ class ClaimResult:
     verdict: str
 
 
-def runs(df: pd.DataFrame, case: str, estimator: str, mode: str) -> pd.DataFrame:
-    """The rows of one (case, estimator, mode), every seed, in seed order."""
-    if df.empty:
-        return df
-    sel = ((df["case"].astype(str) == case) & (df["estimator"].astype(str) == estimator)
-           & (df["mode"].astype(str) == mode))
-    return df[sel].sort_values("seed")
+@dataclass(frozen=True)
+class NotEvaluated:
+    """A claim left out of the table: some run it needs has no row.
+
+    Attributes
+    ----------
+    claim : str
+        Identifier of the claim.
+    absent : tuple of str
+        :meth:`RowSpec.describe` of each absent run.
+    """
+
+    claim: str
+    absent: tuple[str, ...]
 
 
 def _g(v: float) -> str:
@@ -78,46 +117,37 @@ def _not_ok(rows: pd.DataFrame) -> pd.DataFrame:
     return rows[rows["status"].astype(str) != "ok"]
 
 
-def _status_text(label: str, rows: pd.DataFrame) -> str:
+def _label(rows: pd.DataFrame) -> str:
+    return str(rows["estimator"].iloc[0])
+
+
+def _status_text(rows: pd.DataFrame) -> str:
     bad = _not_ok(rows)
     items = [f"seed {int(r.seed)} {r.status} at t = {_g(r.t_end)} s" for r in bad.itertuples()]
-    return f"{label}: {len(bad)}/{len(rows)} runs not ok ({'; '.join(items)})"
+    return (f"{_label(rows)} on {rows['case'].iloc[0]}: {len(bad)}/{len(rows)} runs not ok "
+            f"({'; '.join(items)})")
 
 
-def _missing(names: Sequence[str]) -> str:
-    return "missing rows: " + ", ".join(names)
+def _verdict(ok: bool) -> str:
+    return HOLDS if ok else FAILS
 
 
-def _need(df: pd.DataFrame, keys: Sequence[tuple[str, str, str]]) -> tuple[dict, list[str]]:
-    found, missing = {}, []
-    for key in keys:
-        rows = runs(df, *key)
-        if rows.empty:
-            missing.append("/".join(key))
-        else:
-            found[key] = rows
-    return found, missing
+# ------------------------------------------------------------------------------ the tests
 
 
-def claim_c1(df: pd.DataFrame, estimator: str = "ahgo", case: str = "nominal") -> ClaimResult:
-    """C1: ``x`` tracks ``x_r`` with a small error while ``psi`` stays near 0 (§9).
-
-    Holds when every closed-loop seed of ``estimator`` on ``case`` is ok and its worst seed has
-    ``track_x_rms < 0.1 m`` and ``psi_max < 0.1 rad``.
-    """
-    statement = "x tracks x_r with a small error while psi stays near 0"
-    definition = (f"{estimator} closed loop on {case}: track_x_rms < {TRACK_X_RMS_MAX} m and "
-                  f"psi_max < {PSI_MAX_MAX} rad (worst seed)")
-    found, missing = _need(df, [(case, estimator, "closed")])
-    if missing:
-        return ClaimResult("C1", statement, definition, _missing(missing), NOT_MEASURED)
-    rows = found[(case, estimator, "closed")]
-    if not _not_ok(rows).empty:
-        return ClaimResult("C1", statement, definition, _status_text(estimator, rows), FAILS)
+def _tracks(rows: pd.DataFrame) -> tuple[bool, str]:
+    """Worst seed ``track_x_rms < 0.1 m`` and ``psi_max < 0.1 rad``, with the numbers."""
     x_rms, psi = float(rows["track_x_rms"].max()), float(rows["psi_max"].max())
-    ok = x_rms < TRACK_X_RMS_MAX and psi < PSI_MAX_MAX
-    measured = f"track_x_rms = {_g(x_rms)} m, psi_max = {_g(psi)} rad ({len(rows)} seed(s))"
-    return ClaimResult("C1", statement, definition, measured, HOLDS if ok else FAILS)
+    return (x_rms < TRACK_X_RMS_MAX and psi < PSI_MAX_MAX,
+            f"track_x_rms = {_g(x_rms)} m, psi_max = {_g(psi)} rad")
+
+
+def _test_c1(found: Sequence[pd.DataFrame], _load: SeriesLoader) -> tuple[str, str]:
+    (rows,) = found
+    if not _not_ok(rows).empty:
+        return _status_text(rows), FAILS
+    ok, text = _tracks(rows)
+    return f"{text} ({len(rows)} seed(s))", _verdict(ok)
 
 
 def true_velocity_rms(series: RunSeries, t_from: float = VEL_FROM) -> np.ndarray:
@@ -129,159 +159,81 @@ def true_velocity_rms(series: RunSeries, t_from: float = VEL_FROM) -> np.ndarray
     return np.sqrt(np.mean(v * v, axis=0))
 
 
-def claim_c2(df: pd.DataFrame, load_series: SeriesLoader, estimator: str = "ahgo",
-             case: str = "nominal") -> ClaimResult:
-    """C2: the velocity estimates converge after the transient (§9).
-
-    Shadow mode, every seed: ``vel_x_rms``, ``vel_psi_rms`` and ``vel_delta_rms`` (errors for
-    ``t >= 1 s``) each below 10 % of the RMS of the true velocity over the same window, the
-    latter computed from the saved series.
-    """
-    statement = "the velocity estimates converge after the transient"
-    definition = (f"{estimator} shadow on {case}: RMS error of x', psi', delta' for t >= "
-                  f"{VEL_FROM:g} s each < {VEL_REL_MAX:.0%} of the RMS of the true velocity")
-    found, missing = _need(df, [(case, estimator, "shadow")])
-    if missing:
-        return ClaimResult("C2", statement, definition, _missing(missing), NOT_MEASURED)
-    rows = found[(case, estimator, "shadow")]
+def _test_c2(found: Sequence[pd.DataFrame], load: SeriesLoader) -> tuple[str, str]:
+    (rows,) = found
     if not _not_ok(rows).empty:
-        return ClaimResult("C2", statement, definition, _status_text(estimator, rows), FAILS)
+        return _status_text(rows), FAILS
     ratios = []
     for r in rows.itertuples():
-        series = load_series(case, estimator, "shadow", int(r.seed))
+        series = load(str(r.case), str(r.estimator), str(r.mode), int(r.seed))
         if series is None:
-            return ClaimResult("C2", statement, definition,
-                               f"series of {case}/{estimator}/shadow/seed {int(r.seed)} missing",
-                               NOT_MEASURED)
+            return (f"series of {r.case}/{r.estimator}/{r.mode}/seed {int(r.seed)} missing",
+                    NOT_MEASURED)
         sig = true_velocity_rms(series)
         err = np.array([r.vel_x_rms, r.vel_psi_rms, r.vel_delta_rms], dtype=float)
         ratios.append((err, sig, err / sig))
     worst = np.max(np.stack([q for _, _, q in ratios]), axis=0)
     err0, sig0, _ = ratios[0]
     names = ("x'", "psi'", "delta'")
-    parts = [f"{n}: {_g(e)} / {_g(s)} = {w:.2%}" for n, e, s, w in zip(names, err0, sig0, worst,
-                                                                       strict=True)]
+    parts = [f"{n}: {_g(e)} / {_g(s)} = {w:.2%}"
+             for n, e, s, w in zip(names, err0, sig0, worst, strict=True)]
     ok = bool(np.all(np.isfinite(worst)) and np.all(worst < VEL_REL_MAX))
     measured = ("error RMS / true RMS: " + "; ".join(parts)
                 + (f" (worst ratio over {len(rows)} seeds; values of seed "
                    f"{int(rows['seed'].iloc[0])})" if len(rows) > 1 else ""))
-    return ClaimResult("C2", statement, definition, measured, HOLDS if ok else FAILS)
+    return measured, _verdict(ok)
 
 
-def claim_c3(df: pd.DataFrame, estimator: str = "ahgo", case: str = "nominal") -> ClaimResult:
-    """C3: rhô converges to M (§9): closed loop, worst seed ``mass_final_err_pct < 1 %``.
+def _mass_end(rows: pd.DataFrame) -> tuple[float, str]:
+    """Worst seed ``mass_end_err_pct``, with the last-sample error shown beside it."""
+    end = float(rows["mass_end_err_pct"].max())
+    return end, (f"mass_end_err_pct = {_g(end)} % (mass_final_err_pct = "
+                 f"{_g(rows['mass_final_err_pct'].max())} %)")
 
-    The shadow-mode error is reported alongside when present.
-    """
-    statement = "rhô converges to M"
-    definition = f"{estimator} closed loop on {case}: mass_final_err_pct < {MASS_ERR_C3:g} %"
-    found, missing = _need(df, [(case, estimator, "closed")])
-    if missing:
-        return ClaimResult("C3", statement, definition, _missing(missing), NOT_MEASURED)
-    rows = found[(case, estimator, "closed")]
+
+def _test_c3(found: Sequence[pd.DataFrame], _load: SeriesLoader) -> tuple[str, str]:
+    (rows,) = found
     if not _not_ok(rows).empty:
-        return ClaimResult("C3", statement, definition, _status_text(estimator, rows), FAILS)
-    err = float(rows["mass_final_err_pct"].max())
-    measured = (f"mass_final_err_pct = {_g(err)} %, settling time "
-                f"{_g(rows['mass_settle_s'].max())} s")
-    shadow = runs(df, case, estimator, "shadow")
-    if not shadow.empty:
-        measured += f" (shadow: {_g(shadow['mass_final_err_pct'].max())} %)"
-    ok = bool(np.isfinite(err) and err < MASS_ERR_C3)
-    return ClaimResult("C3", statement, definition, measured, HOLDS if ok else FAILS)
+        return _status_text(rows), FAILS
+    err, text = _mass_end(rows)
+    measured = f"{text}, settling time {_g(rows['mass_settle_s'].max())} s"
+    return measured, _verdict(bool(np.isfinite(err) and err < MASS_ERR_C3))
 
 
-def claim_c4(df: pd.DataFrame, low: str = "ahgo", high: str = "ahgo_theta20",
-             case: str = "disturbance_noise", reference: str = "nominal") -> ClaimResult:
-    """C4: with disturbance and noise tracking holds but rhô gets noisy, more so for θ = 20 (§9).
-
-    Closed loop on ``case``: both ``low`` (θ = 10) and ``high`` (θ = 20) track (every seed ok,
-    worst seed ``track_x_rms < 0.1 m``, ``psi_max < 0.1 rad``), the mean over seeds of
-    ``mass_std_after10`` is larger for ``high`` than for ``low``, and both are larger than that
-    of ``low`` closed loop on ``reference``.
-    """
-    statement = "with disturbance and noise tracking holds but rhô gets noisy, more for θ = 20"
-    definition = (f"{case} closed loop: {low} and {high} track (track_x_rms < "
-                  f"{TRACK_X_RMS_MAX} m, psi_max < {PSI_MAX_MAX} rad, worst seed); mean "
-                  f"mass_std_after10: {high} > {low} > {low} on {reference}")
-    keys = [(case, low, "closed"), (case, high, "closed"), (reference, low, "closed")]
-    found, missing = _need(df, keys)
-    if missing:
-        return ClaimResult("C4", statement, definition, _missing(missing), NOT_MEASURED)
-    bad = [_status_text(k[1], found[k]) for k in keys[:2] if not _not_ok(found[k]).empty]
+def _test_c4(found: Sequence[pd.DataFrame], _load: SeriesLoader) -> tuple[str, str]:
+    low, high, ref = found
+    bad = [_status_text(r) for r in (low, high) if not _not_ok(r).empty]
     if bad:
-        return ClaimResult("C4", statement, definition, "; ".join(bad), FAILS)
-    track = {k[1]: (float(found[k]["track_x_rms"].max()), float(found[k]["psi_max"].max()))
-             for k in keys[:2]}
-    std = {k: float(found[k]["mass_std_after10"].mean()) for k in keys}
-    s_low, s_high, s_ref = std[keys[0]], std[keys[1]], std[keys[2]]
-    tracks = all(x < TRACK_X_RMS_MAX and p < PSI_MAX_MAX for x, p in track.values())
-    noisier = s_high > s_low and s_low > s_ref and s_high > s_ref
-    measured = ("; ".join(f"{e}: track_x_rms = {_g(x)} m, psi_max = {_g(p)} rad"
-                          for e, (x, p) in track.items())
-                + f"; mass_std_after10 = {_g(s_high)} ({high}), {_g(s_low)} ({low}), "
-                  f"{_g(s_ref)} ({low} on {reference}) kg")
-    return ClaimResult("C4", statement, definition, measured,
-                       HOLDS if tracks and noisier else FAILS)
+        return "; ".join(bad), FAILS
+    (ok_low, t_low), (ok_high, t_high) = _tracks(low), _tracks(high)
+    s_low, s_high, s_ref = (float(r["mass_std_after10"].mean()) for r in (low, high, ref))
+    noisier = s_high > s_low > s_ref
+    measured = (f"θ = 10 ({_label(low)}): {t_low}; θ = 20 ({_label(high)}): {t_high}; "
+                f"mass_std_after10 = {_g(s_high)} (θ = 20), {_g(s_low)} (θ = 10), "
+                f"{_g(s_ref)} (θ = 10 on {ref['case'].iloc[0]}) kg")
+    return measured, _verdict(ok_low and ok_high and noisier)
 
 
-def claim_c5(df: pd.DataFrame, estimator: str = "ahgo",
-             delays: Sequence[str] = ("delay_5ms", "delay_10ms"),
-             reference: str = "nominal") -> ClaimResult:
-    """C5: small delays barely change tracking and rhô (§9).
-
-    Closed loop, for each delay case: every seed ok, the mean ``track_x_rms`` within 20 % of
-    the one on ``reference`` and the worst ``mass_final_err_pct`` below the C3 criterion
-    (:data:`MASS_ERR_C5` = :data:`MASS_ERR_C3` = 1 %): rhô must still converge to M.
-    """
-    statement = "small delays barely change tracking and rhô"
-    definition = (f"{estimator} closed loop on {', '.join(delays)}: track_x_rms within "
-                  f"{DELAY_TRACK_REL:.0%} of {reference}'s, mass_final_err_pct < "
-                  f"{MASS_ERR_C5:g} % (the C3 criterion)")
-    keys = [(reference, estimator, "closed"), *((d, estimator, "closed") for d in delays)]
-    found, missing = _need(df, keys)
-    parts, ok = [], True
-    ref = found.get(keys[0])
-    ref_x = float(ref["track_x_rms"].mean()) if ref is not None else float("nan")
-    if ref is not None:
-        parts.append(f"{reference}: track_x_rms = {_g(ref_x)} m")
-    for key in keys[1:]:
-        rows = found.get(key)
-        if rows is None:
-            continue
+def _test_c5(found: Sequence[pd.DataFrame], _load: SeriesLoader) -> tuple[str, str]:
+    ref, *delays = found
+    ref_x = float(ref["track_x_rms"].mean())
+    parts, ok = [f"{ref['case'].iloc[0]}: track_x_rms = {_g(ref_x)} m"], True
+    for rows in delays:
         if not _not_ok(rows).empty:
-            parts.append(_status_text(f"{key[0]}", rows))
+            parts.append(_status_text(rows))
             ok = False
             continue
         x = float(rows["track_x_rms"].mean())
-        err = float(rows["mass_final_err_pct"].max())
+        err, text = _mass_end(rows)
         rel = x / ref_x - 1.0
-        parts.append(f"{key[0]}: track_x_rms = {_g(x)} m ({rel:+.1%}), "
-                     f"mass_final_err_pct = {_g(err)} %")
-        ok = ok and bool(abs(rel) <= DELAY_TRACK_REL and err < MASS_ERR_C5)
-    if missing:
-        parts.append(_missing(missing))
-        verdict = NOT_MEASURED
-    else:
-        verdict = HOLDS if ok else FAILS
-    return ClaimResult("C5", statement, definition, "; ".join(parts), verdict)
+        parts.append(f"{rows['case'].iloc[0]}: track_x_rms = {_g(x)} m ({rel:+.1%}), {text}")
+        ok = ok and bool(abs(rel) <= DELAY_TRACK_REL and np.isfinite(err) and err < MASS_ERR_C5)
+    return "; ".join(parts), _verdict(ok)
 
 
-def claim_c6(df: pd.DataFrame, estimator: str = "ekf", case: str = "nominal",
-             claim: str = "C6") -> ClaimResult:
-    """C6 (paper Remark 2): joint estimation of states and mass by an EKF fails (§5.3, §9).
-
-    On ``case``, closed loop and shadow: the claim holds when every run failed, i.e. its status
-    is not ok or its ``mass_final_err_pct`` exceeds 2 %; it does not hold as soon as one run
-    converges (final error <= 2 %).
-    """
-    statement = f"(Remark 2) {estimator.upper()} joint estimation of states and mass fails"
-    definition = (f"{estimator} on {case}, closed loop and shadow: every run has status not ok "
-                  f"or mass_final_err_pct > {MASS_ERR_C6:g} %")
-    keys = [(case, estimator, "closed"), (case, estimator, "shadow")]
-    found, missing = _need(df, keys)
+def _test_c6(found: Sequence[pd.DataFrame], _load: SeriesLoader) -> tuple[str, str]:
     parts, failed_all = [], True
-    for key, rows in found.items():
+    for rows in found:
         for r in rows.itertuples():
             err = float(r.mass_final_err_pct)
             if str(r.status) != "ok":
@@ -289,107 +241,94 @@ def claim_c6(df: pd.DataFrame, estimator: str = "ekf", case: str = "nominal",
             else:
                 text = f"mass_final_err_pct = {_g(err)} %"
                 failed_all = failed_all and not (np.isfinite(err) and err <= MASS_ERR_C6)
-            parts.append(f"{key[2]} seed {int(r.seed)}: {text}")
-    if missing:
-        parts.append(_missing(missing))
-        verdict = NOT_MEASURED
-    else:
-        verdict = HOLDS if failed_all else FAILS
-    return ClaimResult(claim, statement, definition, "; ".join(parts), verdict)
+            parts.append(f"{r.mode} seed {int(r.seed)}: {text}")
+    return "; ".join(parts), _verdict(failed_all)
 
 
-def evaluate_claims(df: pd.DataFrame, load_series: SeriesLoader) -> list[ClaimResult]:
-    """C1–C6 of §9 on a results table; C6 for the EKF, then the same test for the UKF."""
-    return [claim_c1(df), claim_c2(df, load_series), claim_c3(df), claim_c4(df), claim_c5(df),
-            claim_c6(df, "ekf"), claim_c6(df, "ukf", claim="C6 (UKF)")]
+# ------------------------------------------------------------------------ the declarations
 
 
-@dataclass(frozen=True)
-class ControllerRow:
-    """One row of the §4 controller finding.
+_AHGO = "ahgo"
+_NOMINAL = "nominal"
+_THETA20 = (("theta", 20.0),)
+_DELAYS = ("delay_5ms", "delay_10ms")
 
-    Attributes
-    ----------
-    gains : str
-        ``"isotropic"`` (``Kp = λ² I``, ``Kd = 2λ I``) or ``"lqr"``.
-    lam : float
-        λ (1/s) of the isotropic gains; NaN for ``lqr``.
-    max_real : float
-        Largest real part of the closed-loop eigenvalues at upright rest (1/s).
-    eigenvalues : numpy.ndarray
-        All six closed-loop eigenvalues, sorted by decreasing real part.
-    status : str
-        Status of a closed-loop oracle run of ``nominal`` ("" when not simulated).
-    t_end : float
-        Time (s) at which that run ended (its divergence time when ``status == "diverged"``).
+
+def _c6(estimator: str, claim_id: str) -> Claim:
+    """C6 (paper Remark 2) for a joint-estimation filter (§5.3)."""
+    return Claim(
+        claim_id, f"(Remark 2) {estimator.upper()} joint estimation of states and mass fails",
+        f"{estimator} on {_NOMINAL}, closed loop and shadow: every run has status not ok or "
+        f"mass_final_err_pct > {MASS_ERR_C6:g} %",
+        (RowSpec(_NOMINAL, estimator, "closed"), RowSpec(_NOMINAL, estimator, "shadow")),
+        _test_c6)
+
+
+#: The claims of §9, in report order; C6 for the EKF, then the same test for the UKF.
+CLAIMS: tuple[Claim, ...] = (
+    Claim("C1", "x tracks x_r with a small error while psi stays near 0",
+          f"AHGO (θ = 10) closed loop on {_NOMINAL}: track_x_rms < {TRACK_X_RMS_MAX} m and "
+          f"psi_max < {PSI_MAX_MAX} rad (worst seed)",
+          (RowSpec(_NOMINAL, _AHGO, "closed"),), _test_c1),
+    Claim("C2", "the velocity estimates converge after the transient",
+          f"AHGO (θ = 10) shadow on {_NOMINAL}: RMS error of x', psi', delta' for t >= "
+          f"{VEL_FROM:g} s each < {VEL_REL_MAX:.0%} of the RMS of the true velocity",
+          (RowSpec(_NOMINAL, _AHGO, "shadow"),), _test_c2),
+    Claim("C3", "rhô converges to M",
+          f"AHGO (θ = 10) closed loop on {_NOMINAL}: mass_end_err_pct (mean |rhô - M| / M "
+          f"over the last {MASS_END_WINDOW:g} s) < {MASS_ERR_C3:g} % (worst seed)",
+          (RowSpec(_NOMINAL, _AHGO, "closed"),), _test_c3),
+    Claim("C4", "with disturbance and noise tracking holds but rhô gets noisy, more for θ = 20",
+          f"AHGO closed loop on disturbance_noise at θ = 10 and θ = 20: both track "
+          f"(track_x_rms < {TRACK_X_RMS_MAX} m, psi_max < {PSI_MAX_MAX} rad, worst seed); "
+          f"mean mass_std_after10: θ = 20 > θ = 10 > θ = 10 on {_NOMINAL}",
+          (RowSpec("disturbance_noise", _AHGO, "closed"),
+           RowSpec("disturbance_noise", _AHGO, "closed", _THETA20),
+           RowSpec(_NOMINAL, _AHGO, "closed")), _test_c4),
+    Claim("C5", "small delays barely change tracking and rhô",
+          f"AHGO (θ = 10) closed loop on {', '.join(_DELAYS)}: mean track_x_rms within "
+          f"{DELAY_TRACK_REL:.0%} of {_NOMINAL}'s, mass_end_err_pct < {MASS_ERR_C5:g} % "
+          "(the C3 criterion, worst seed)",
+          (RowSpec(_NOMINAL, _AHGO, "closed"), *(RowSpec(d, _AHGO, "closed") for d in _DELAYS)),
+          _test_c5),
+    _c6("ekf", "C6"),
+    _c6("ukf", "C6 (UKF)"),
+)
+#: The claims by identifier.
+CLAIM_BY_ID: dict[str, Claim] = {c.id: c for c in CLAIMS}
+
+
+def evaluate_claim(claim: Claim, df: pd.DataFrame,
+                   load_series: SeriesLoader) -> ClaimResult | NotEvaluated:
+    """Judge one claim on an :func:`reports.rows.annotate`-d results table.
+
+    Returns
+    -------
+    ClaimResult or NotEvaluated
+        The verdict, or the runs of :attr:`Claim.rows` that have no row.
     """
+    found = [select(df, spec) for spec in claim.rows]
+    absent = tuple(spec.describe() for spec, rows in zip(claim.rows, found, strict=True)
+                   if rows.empty)
+    if absent:
+        return NotEvaluated(claim.id, tuple(dict.fromkeys(absent)))
+    measured, verdict = claim.test(found, load_series)
+    return ClaimResult(claim.id, claim.statement, claim.definition, measured, verdict)
 
-    gains: str
-    lam: float
-    max_real: float
-    eigenvalues: np.ndarray
-    status: str = ""
-    t_end: float = float("nan")
 
+def evaluate_claims(df: pd.DataFrame, load_series: SeriesLoader,
+                    claims: Sequence[Claim] = CLAIMS
+                    ) -> tuple[list[ClaimResult], list[NotEvaluated]]:
+    """Every claim of ``claims`` on an annotated results table.
 
-def closed_loop_jacobian(gains: str = "lqr", lam: float = 5.0, mass: float = 6.0,
-                         params: object | None = None, h: float = 1e-6) -> np.ndarray:
-    """Central-difference Jacobian (6 x 6) of ``X -> X'`` in closed loop at upright rest (§4).
-
-    The controller gets the exact state and mass and a reference at rest
-    (``q_r = q_r' = q_r'' = 0``); the plant is :func:`plant.kernels.plant_rhs` without
-    disturbance.
+    Returns
+    -------
+    tuple of (list of ClaimResult, list of NotEvaluated)
+        The claims judged, and those left out because a run they need is absent.
     """
-    from benchmarks.controller import TrackingController
-    from plant import RobotParams
-    from plant.kernels import plant_rhs
-
-    p_obj = params if params is not None else RobotParams()
-    ctrl = TrackingController(p_obj, gains, lam=lam)  # type: ignore[arg-type]
-    p = p_obj.as_array()  # type: ignore[union-attr]
-    zero3, dist = np.zeros(3), np.zeros((3, 3))
-
-    def rhs(X: np.ndarray) -> np.ndarray:
-        u = ctrl(X, mass, zero3, zero3, zero3)
-        return np.asarray(plant_rhs(X, u, mass, p, dist, 0.0))
-
-    J = np.empty((6, 6))
-    for j in range(6):
-        dx = np.zeros(6)
-        dx[j] = h
-        J[:, j] = (rhs(dx) - rhs(-dx)) / (2.0 * h)
-    return J
-
-
-def closed_loop_eigenvalues(gains: str = "lqr", lam: float = 5.0,
-                            mass: float = 6.0) -> np.ndarray:
-    """Eigenvalues of :func:`closed_loop_jacobian`, sorted by decreasing real part."""
-    ev = np.linalg.eigvals(closed_loop_jacobian(gains, lam, mass))
-    return ev[np.argsort(-ev.real, kind="stable")]
-
-
-def controller_finding(lams: Sequence[float] = (2.0, 5.0, 10.0, 20.0),
-                       simulate_runs: bool = True) -> list[ControllerRow]:
-    """The §4 finding: isotropic gains do not stabilise the robot even with the oracle.
-
-    For every λ: the largest real part of the closed-loop eigenvalues at upright rest and
-    (``simulate_runs``) the status and end time of a closed-loop oracle run of ``nominal``;
-    then the same eigenvalues for the default ``lqr`` gains (at the true mass, 6 kg).
-    """
-    from benchmarks.cases import get_case
-    from benchmarks.runner import EstimatorSpec, simulate
-
-    rows = []
-    case = get_case("nominal") if simulate_runs else None
-    mass = case.mass.initial if case is not None else 6.0
-    for lam in lams:
-        ev = closed_loop_eigenvalues("isotropic", float(lam), mass)
-        status, t_end = "", float("nan")
-        if case is not None:
-            res = simulate(case, [EstimatorSpec("oracle", "oracle")], gains="isotropic",
-                           controller_options={"lam": float(lam)})[0]
-            status, t_end = res.status, res.t_end
-        rows.append(ControllerRow("isotropic", float(lam), float(ev[0].real), ev, status, t_end))
-    ev = closed_loop_eigenvalues("lqr", 5.0, mass)
-    rows.append(ControllerRow("lqr", float("nan"), float(ev[0].real), ev))
-    return rows
+    judged: list[ClaimResult] = []
+    absent: list[NotEvaluated] = []
+    for claim in claims:
+        result = evaluate_claim(claim, df, load_series)
+        (judged if isinstance(result, ClaimResult) else absent).append(result)
+    return judged, absent

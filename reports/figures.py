@@ -2,10 +2,11 @@
 
 The paper's figures (§7: nominal Figs 2–10, disturbance + noise Figs 11–13, delays Figs
 14–16) are redrawn from the saved series of the AHGO closed loop (lowest seed present, seed 0
-in the default suite). The comparison figures put every estimator of a case on one axis:
-mass estimates in shadow mode (identical data, §6) and tracking errors in closed loop. Each
-estimator keeps one colour throughout. A figure whose series are absent is skipped, with the
-reason.
+in the default suite); its runs are found by estimator name and options (θ = 20 in
+disturbance_noise), not by label. The comparison figures put every estimator of a case run
+under the default controller on one axis: mass estimates in shadow mode (identical data, §6)
+and tracking errors in closed loop. Each estimator keeps one colour throughout. A figure
+whose rows or series are absent is skipped, with the reason.
 
 Figures are drawn on :class:`matplotlib.figure.Figure` objects with an Agg canvas (no pyplot,
 no global state) and saved without the ``Software`` PNG tag, so the files depend only on the
@@ -31,6 +32,8 @@ from plant import RobotParams
 from plant._jit import jit
 from plant.errors import ResultsError
 from plant.kernels import inertias
+from reports.rows import DEFAULT_GAINS, GAINS, RowSpec, label_of, select
+from reports.tables import ordered
 
 DPI = 100
 #: Colours of the estimators known in advance; others get the remaining tab10 colours.
@@ -360,8 +363,18 @@ def _group_builders(curves: Mapping[str, tuple[RunSeries, str]], what: str,
 # ----------------------------------------------------------------------------- assembling
 
 
+#: The runs of the paper's figures (§7): the AHGO at θ = 10 in every case, θ = 20 in
+#: disturbance_noise (Figs 11-13), all closed loop with the default controller.
+PAPER_ESTIMATOR = "ahgo"
+THETA20 = RowSpec("disturbance_noise", PAPER_ESTIMATOR, "closed", (("theta", 20.0),))
+
+
+def _paper_run(case: str) -> RowSpec:
+    return RowSpec(case, PAPER_ESTIMATOR, "closed")
+
+
 def first_seed(df: pd.DataFrame, case: str, estimator: str, mode: str) -> int:
-    """The lowest seed of (case, estimator, mode) in ``df`` (0 when there is none)."""
+    """The lowest seed of (case, estimator label, mode) in ``df`` (0 when there is none)."""
     sel = ((df["case"].astype(str) == case) & (df["estimator"].astype(str) == estimator)
            & (df["mode"].astype(str) == mode))
     seeds = df.loc[sel, "seed"]
@@ -369,30 +382,35 @@ def first_seed(df: pd.DataFrame, case: str, estimator: str, mode: str) -> int:
 
 
 def make_figures(df: pd.DataFrame, store: SeriesStore, fig_dir: Path,
-                 params: RobotParams | None = None,
-                 estimator: str = "ahgo", high_gain: str = "ahgo_theta20") -> list[FigureEntry]:
+                 params: RobotParams | None) -> list[FigureEntry]:
     """Draw every figure of the report into ``fig_dir``; return them in report order.
 
     Parameters
     ----------
     df : pandas.DataFrame
-        The results table (decides which runs exist and their seeds).
+        The results table, :func:`reports.rows.annotate`-d (decides which runs exist, their
+        labels and seeds).
     store : SeriesStore
         Loader of the saved series.
     fig_dir : pathlib.Path
         Output folder of the PNG files.
-    params : RobotParams, optional
-        Known parameters for the derived estimates of Fig. 10 (default: ``RobotParams()``).
-    estimator, high_gain : str
-        Labels of the AHGO at θ = 10 and θ = 20.
+    params : RobotParams or None
+        Robot parameters of the nominal case as recorded in the manifest, for the derived
+        estimates of Fig. 10; ``None``: not recorded, the :class:`plant.RobotParams` defaults
+        are used and Fig. 10's caption says so.
     """
-    params = params or RobotParams()
     labels = list(dict.fromkeys(str(e) for e in df["estimator"])) if not df.empty else []
     colors = estimator_colors(labels)
     entries: list[FigureEntry] = []
 
-    def get(case: str, est: str, mode: str) -> RunSeries | None:
-        return store(case, est, mode, first_seed(df, case, est, mode))
+    def get(spec: RowSpec) -> tuple[str, RunSeries | str]:
+        """The label and series of the lowest seed of ``spec``, or the reason there is none."""
+        rows = select(df, spec)
+        if rows.empty:
+            return "", f"no row of {spec.describe()}"
+        label, seed = str(rows["estimator"].iloc[0]), int(rows["seed"].min())
+        s = store(spec.case, label, spec.mode, seed)
+        return label, s if s is not None else store.problem(spec.case, label, spec.mode, seed)
 
     def emit(name: str, caption: str, group: str, build: Builder | None, why: str = "") -> None:
         if build is None:
@@ -402,57 +420,72 @@ def make_figures(df: pd.DataFrame, store: SeriesStore, fig_dir: Path,
                                    save_figure(build(), fig_dir / f"{name}.png")))
 
     # nominal, Figs 2-10
-    nominal = get("nominal", estimator, "closed")
-    color = colors.get(estimator, FIXED_COLORS["ahgo"])
-    seed = first_seed(df, "nominal", estimator, "closed")
-    builders = _paper_nominal(nominal, estimator, color, params) if nominal else {}
+    label, nominal = get(_paper_run("nominal"))
+    fig10_params = params or RobotParams()
+    builders = (_paper_nominal(nominal, label, colors.get(label, FIXED_COLORS["ahgo"]),
+                               fig10_params) if isinstance(nominal, RunSeries) else {})
+    seed = first_seed(df, "nominal", label, "closed")
     for name, caption in PAPER_NOMINAL_CAPTIONS.items():
-        emit(name, f"{caption}; {estimator} closed loop, nominal, seed {seed}.", "paper",
-             builders.get(name), f"series of nominal/{estimator}/closed missing")
+        if name == "fig10_inertia_com" and params is None:
+            caption += (" (robot parameters: the plant.RobotParams defaults, none recorded in "
+                        "manifest.json for nominal)")
+        emit(name, f"{caption}; {label} closed loop, nominal, seed {seed}.", "paper",
+             builders.get(name), str(nominal))
 
     # disturbance + noise, Figs 11-13
     noise: dict[str, tuple[RunSeries, str]] = {}
-    for est, theta in ((estimator, 10), (high_gain, 20)):
-        s = get("disturbance_noise", est, "closed")
-        if s is not None:
-            noise[f"{est} (θ = {theta})"] = (s, colors.get(est, FIXED_COLORS.get(est, "C0")))
-    why = f"series of disturbance_noise/{{{estimator}, {high_gain}}}/closed missing"
+    why = []
+    for spec, theta in ((_paper_run("disturbance_noise"), 10), (THETA20, 20)):
+        lab, s = get(spec)
+        if isinstance(s, RunSeries):
+            noise[f"{lab} (θ = {theta})"] = (s, colors[lab])
+        else:
+            why.append(s)
     group = (_group_builders(noise, "disturbance + noise", (11, 12, 13), split_mass=True)
              if noise else {})
+    lab10 = label_of(df, _paper_run("disturbance_noise")) or PAPER_ESTIMATOR
     suffix = ("closed loop, disturbance_noise, seed "
-              f"{first_seed(df, 'disturbance_noise', estimator, 'closed')}")
+              f"{first_seed(df, 'disturbance_noise', lab10, 'closed')}")
+    if why:
+        suffix += f"; missing: {'; '.join(why)}"
     emit("fig11_noise_tracking", f"tracking errors x - x_r, psi, delta - delta_r at θ = 10 and "
-         f"θ = 20 (paper Fig. 11); {suffix}.", "paper", group.get("track"), why)
+         f"θ = 20 (paper Fig. 11); {suffix}.", "paper", group.get("track"), "; ".join(why))
     emit("fig12_noise_mass", f"mass estimates at θ = 10 and θ = 20 (paper Fig. 12); {suffix}.",
-         "paper", group.get("mass"), why)
+         "paper", group.get("mass"), "; ".join(why))
     emit("fig13_noise_inputs", f"inputs at θ = 10 and θ = 20 (paper Fig. 13); {suffix}.",
-         "paper", group.get("inputs"), why)
+         "paper", group.get("inputs"), "; ".join(why))
 
     # delays, Figs 14-16
     delay: dict[str, tuple[RunSeries, str]] = {}
+    why = []
     for case in ("nominal", "delay_5ms", "delay_10ms"):
-        s = get(case, estimator, "closed")
-        if s is not None:
+        _, s = get(_paper_run(case))
+        if isinstance(s, RunSeries):
             delay[DELAY_LABELS[case]] = (s, DELAY_COLORS[case])
+        elif case != "nominal":
+            why.append(s)
     has_delay = any(c != DELAY_LABELS["nominal"] for c in delay)
-    why = f"series of delay_5ms/{estimator}/closed and delay_10ms/{estimator}/closed missing"
     group = _group_builders(delay, "delays on y and u", (14, 15, 16)) if has_delay else {}
-    suffix = f"{estimator} closed loop, nominal against delays of 5 and 10 ms on y and u"
-    emit("fig14_delay_tracking", f"tracking errors with delays (paper Fig. 14); {suffix}.",
-         "paper", group.get("track"), why)
-    emit("fig15_delay_mass", f"mass estimates with delays (paper Fig. 15); {suffix}.", "paper",
-         group.get("mass"), why)
-    emit("fig16_delay_inputs", f"inputs with delays (paper Fig. 16); {suffix}.", "paper",
-         group.get("inputs"), why)
+    suffix = (f"{PAPER_ESTIMATOR} (θ = 10) closed loop, nominal against delays of 5 and 10 ms "
+              "on y and u")
+    for name, what, number, key in (("fig14_delay_tracking", "tracking errors", 14, "track"),
+                                    ("fig15_delay_mass", "mass estimates", 15, "mass"),
+                                    ("fig16_delay_inputs", "inputs", 16, "inputs")):
+        emit(name, f"{what} with delays (paper Fig. {number}); {suffix}.", "paper",
+             group.get(key), "; ".join(why))
 
-    # comparisons per case
-    cases = list(dict.fromkeys(str(c) for c in df["case"])) if not df.empty else []
-    for case in cases:
-        in_case = df[df["case"].astype(str) == case]
-        ests = list(dict.fromkeys(str(e) for e in in_case["estimator"]))
+    # comparisons per case, between the estimators under the default controller (§4)
+    default = df[df[GAINS] == DEFAULT_GAINS] if not df.empty else df
+    for case in ordered(default["case"]):
+        in_case = default[default["case"].astype(str) == case]
+        ests = ordered(in_case["estimator"])
+
+        def series(est: str, mode: str, case: str = case) -> RunSeries | None:
+            return store(case, est, mode, first_seed(default, case, est, mode))
+
         shadow = {e: (s, colors[e]) for e in ests if e != "oracle"
-                  and (s := get(case, e, "shadow")) is not None}
-        closed = {e: (s, colors[e]) for e in ests if (s := get(case, e, "closed")) is not None}
+                  and (s := series(e, "shadow")) is not None}
+        closed = {e: (s, colors[e]) for e in ests if (s := series(e, "closed")) is not None}
 
         def cmp_mass(case: str = case, shadow: dict = shadow) -> Figure:
             fig, (ax,) = new_figure()
@@ -468,10 +501,10 @@ def make_figures(df: pd.DataFrame, store: SeriesStore, fig_dir: Path,
             return fig
 
         emit(f"cmp_mass_{case}", f"{case}: mass estimate of every estimator on the same data "
-             f"(shadow mode, seed {first_seed(df, case, ests[0], 'shadow')}); the oracle is "
-             "the truth.", "comparison", cmp_mass if shadow else None,
+             f"(shadow mode, seed {first_seed(default, case, ests[0], 'shadow')}); the oracle "
+             "is the truth.", "comparison", cmp_mass if shadow else None,
              f"no shadow series of {case}")
         emit(f"cmp_track_{case}", f"{case}: tracking error x - x_r with each estimator in the "
-             f"loop (closed loop, seed {first_seed(df, case, ests[0], 'closed')}).",
+             f"loop (closed loop, seed {first_seed(default, case, ests[0], 'closed')}).",
              "comparison", cmp_track if closed else None, f"no closed-loop series of {case}")
     return entries

@@ -1,32 +1,37 @@
-"""Build ``REPORT.md`` and its figures from a results folder (model.md §4, §6–§9).
+"""Build ``REPORT.md`` and its figures from a results folder (docs/model.md §4, §6–§9).
 
 A results folder is what ``twsbr-bench run --out DIR`` writes: ``results.csv``,
-``manifest.json`` and ``series/*.npz``. Any set of cases and estimators is accepted; a table,
-claim or figure whose rows are absent says so instead of failing.
+``manifest.json`` and ``series/*.npz``. The report reads only these: it runs no simulation
+and builds no controller; the robot parameters are those the manifest records, the §4
+controller finding the rows that measured it. Any set of cases and estimators is accepted;
+a table, claim or figure whose rows are absent says so instead of failing.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from benchmarks.metrics import METRIC_BY_NAME
 from benchmarks.results import read_manifest, read_results
 from plant import RobotParams
-from reports import claims as claims_mod
-from reports.claims import ClaimResult, ControllerRow
+from reports.claims import NOT_MEASURED, ClaimResult, NotEvaluated, evaluate_claims
 from reports.figures import FigureEntry, SeriesStore, make_figures
+from reports.rows import GAINS, LAM, RowSpec, annotate, select
 from reports.tables import (
     MODE_TITLES,
     SUMMARY,
     case_table,
     failed_runs_table,
     fmt,
+    heading,
     legend,
     markdown_table,
     nees_table,
@@ -88,8 +93,10 @@ def section_run(df: pd.DataFrame, manifest: Mapping[str, Any], results_dir: Path
         lines.append("- suite file: none (runs given by command-line flags)")
     lines += [f"- results folder: {_code(results_dir)}; {len(df)} rows "
               f"(planned in the last session: {manifest.get('rows_planned', '—')})",
-              f"- root seed: {manifest.get('root_seed', '—')}; controller gains: "
-              f"{_code(manifest.get('controller_gains', '—'))}",
+              f"- root seed: {manifest.get('root_seed', '—')}; controller of the suite: "
+              f"{_code(manifest.get('controller_gains', '—'))}; rows per controller gains: "
+              + (", ".join(f"{g} {n}" for g, n in df[GAINS].value_counts(sort=False).items())
+                 or "—"),
               f"- modes: {', '.join(ordered(df['mode'])) or '—'} (§6: closed loop = the "
               "estimator feeds the controller; shadow = the controller runs on the oracle and "
               "every estimator sees the same data)",
@@ -102,10 +109,10 @@ def section_run(df: pd.DataFrame, manifest: Mapping[str, Any], results_dir: Path
     machine = manifest.get("machine") or {}
     if machine:
         lines.append("- machine: " + ", ".join(f"{k} {v}" for k, v in machine.items() if v))
-    case_info = {v.get("name", k): v for k, v in (manifest.get("cases") or {}).items()}
+    cases = case_info(manifest)
     rows = []
     for case in ordered(df["case"]):
-        info = case_info.get(case, {})
+        info = cases.get(case, {})
         seeds = sorted({int(s) for s in df.loc[df["case"].astype(str) == case, "seed"]})
         seed_text = (f"{seeds[0]}–{seeds[-1]}" if len(seeds) > 2 and seeds == list(
             range(seeds[0], seeds[-1] + 1)) else ", ".join(map(str, seeds)))
@@ -123,6 +130,12 @@ def section_run(df: pd.DataFrame, manifest: Mapping[str, Any], results_dir: Path
               markdown_table(["estimator", "name and options"], est_rows, ["l", "l"]) if est_rows
               else "(no rows)", ""]
     return lines
+
+
+def case_info(manifest: Mapping[str, Any]) -> dict[str, Mapping[str, Any]]:
+    """``case name -> case.to_dict()`` from the manifest's ``cases`` (keyed by case reference)."""
+    return {str(v.get("name", k)): v for k, v in (manifest.get("cases") or {}).items()
+            if isinstance(v, Mapping)}
 
 
 def section_params(params: RobotParams) -> list[str]:
@@ -152,58 +165,85 @@ def section_summary(df: pd.DataFrame) -> list[str]:
     return lines
 
 
-def section_claims(results: list[ClaimResult]) -> list[str]:
-    """§4 of the report: the claims table."""
+def section_claims(judged: Sequence[ClaimResult], absent: Sequence[NotEvaluated]) -> list[str]:
+    """§4 of the report: the claims table, and one line naming the claims not evaluated."""
     rows = [[c.claim, c.statement, c.definition, c.measured, f"**{c.verdict}**"]
-            for c in results]
-    return [f"## {SECTIONS[3]}", "",
-            "Each claim of the paper made quantitative (the test column is the definition "
-            "used). *not measured*: a row the test needs is absent from these results. A claim "
-            "that a method works does not hold when one of its runs did not finish. "
-            "\"worst seed\" is the largest value over the seeds; \"mean\" the mean over seeds.",
-            "",
-            markdown_table(["claim", "the paper says", "test", "measured", "verdict"], rows,
-                           ["l", "l", "l", "l", "l"]), ""]
+            for c in judged]
+    lines = [f"## {SECTIONS[3]}", "",
+             "Each claim of the paper made quantitative (the test column is the definition "
+             "used). A claim that a method works does not hold when one of its runs did not "
+             "finish. \"worst seed\" is the largest value over the seeds; \"mean\" the mean "
+             f"over seeds. *{NOT_MEASURED}*: the rows are there but a saved series the test "
+             "needs is not.", ""]
+    if rows:
+        lines += [markdown_table(["claim", "the paper says", "test", "measured", "verdict"],
+                                 rows, ["l", "l", "l", "l", "l"]), ""]
+    if absent:
+        runs = "; ".join(f"{a.claim}: {', '.join(a.absent)}" for a in absent)
+        lines += [f"{', '.join(a.claim for a in absent)} not evaluated: rows absent ({runs}).",
+                  ""]
+    return lines
 
 
-def section_controller(rows: list[ControllerRow], df: pd.DataFrame) -> list[str]:
-    """§5 of the report: the isotropic-gain finding of §4 with its numbers."""
-    table = []
-    for r in rows:
-        lam = fmt(r.lam) if r.gains == "isotropic" else "—"
-        # finite differences split a repeated eigenvalue by ~sqrt(h): not an oscillation
-        ev = ", ".join(f"{z.real:.3g}" + (f"{z.imag:+.3g}j"
-                                          if abs(z.imag) > 1e-4 * max(1.0, abs(z)) else "")
-                       for z in r.eigenvalues)
-        run = f"{r.status} at t = {fmt(r.t_end)} s" if r.status else "—"
-        table.append([r.gains, lam, f"{r.max_real:+.4g}", ev, run])
-    iso = [r.max_real for r in rows if r.gains == "isotropic"]
-    lqr = [r for r in rows if r.gains == "lqr"]
+#: The run the isotropic-gain finding is contrasted with: the oracle under the default gains.
+LQR_ORACLE = RowSpec("nominal", "oracle", "closed")
+#: The column of the closed-loop poles (written by the batch with the controller column).
+POLE = "ctrl_pole_max_re"
+
+
+def section_controller(df: pd.DataFrame) -> list[str]:
+    """§5 of the report: the isotropic-gain finding of §4, from the rows that measured it.
+
+    Every row whose controller has isotropic gains, with λ, the largest real part of the
+    closed-loop eigenvalues at upright rest (``ctrl_pole_max_re``), status and end time; then
+    the oracle under the default LQR gains on nominal for contrast. Nothing is recomputed:
+    when no such row is present the section says that the finding is absent.
+    """
     lines = [f"## {SECTIONS[4]}", "",
              "With the paper's isotropic gains Kp = λ² I, Kd = 2λ I the G⁺ law of §4 leaves the "
-             "direction orthogonal to [g11, g21] unactuated, and gravity makes it unstable. "
-             "Measured here with the exact state and mass (the oracle): the eigenvalues of the "
-             "central-difference Jacobian of the closed loop X -> X' at upright rest "
-             "(M = 6 kg, reference at rest), and a closed-loop oracle run of `nominal` "
-             "(20 s; diverged = |psi| > 1 rad).", "",
-             markdown_table(["gains", "λ (1/s)", "max Re(eig) (1/s)", "eigenvalues (1/s)",
-                             "oracle run on nominal"], table, ["l", "r", "r", "l", "l"]), ""]
-    if iso:
-        lines.append(
-            f"Largest real part with isotropic gains: {min(iso):+.4g} to {max(iso):+.4g} rad/s "
-            f"over λ in {{{', '.join(fmt(r.lam) for r in rows if r.gains == 'isotropic')}}}: "
-            f"{'independent of λ' if max(iso) - min(iso) < 1e-3 * abs(max(iso)) else 'varies'}"
-            f" (model.md §4 expects about +1 rad/s). With the default LQR gains: "
-            + (f"{lqr[0].max_real:+.4g} rad/s ({'stable' if lqr[0].max_real < 0 else 'unstable'})"
-               if lqr else "—") + ".")
-    oracle = df[(df["case"].astype(str) == "nominal") & (df["estimator"].astype(str) == "oracle")
-                & (df["mode"].astype(str) == "closed")] if not df.empty else df
-    if not oracle.empty:
+             "direction orthogonal to [g11, g21] unactuated, and gravity makes it unstable "
+             "(docs/model.md §4: one real pole ≈ +1 rad/s, independent of λ).", ""]
+    iso = df[df[GAINS] == "isotropic"] if not df.empty else df
+    pole = iso[POLE] if POLE in iso else pd.Series(np.nan, index=iso.index)
+    if iso.empty:
+        lines += ["The isotropic-gain finding is absent from these results (no row with "
+                  "isotropic gains); the suite `benchmarks/suites/paper.toml` has it.", ""]
+    else:
+        table = [[r["case"], r["estimator"], r["mode"], int(r["seed"]), fmt(r[LAM]), fmt(p),
+                  r["status"], fmt(r["t_end"])]
+                 for (_, r), p in zip(iso.iterrows(), pole, strict=True)]
+        lines += ["Measured with the exact state and mass (the oracle); the poles are those of "
+                  "the closed loop at upright rest, status diverged = |psi| > 1 rad.", "",
+                  markdown_table(["case", "estimator", "mode", "seed", "λ (1/s)",
+                                  heading(POLE), "status", "t_end (s)"], table,
+                                 ["l", "l", "l", "r", "r", "r", "l", "r"]), ""]
+        finite = pole[np.isfinite(pole.astype(float))].astype(float)
+        if finite.empty:
+            lines += [f"No {POLE} in these rows (results of an older version).", ""]
+        else:
+            lo, hi = float(finite.min()), float(finite.max())
+            same = hi - lo <= 1e-3 * max(abs(hi), abs(lo))
+            lams = ", ".join(fmt(v) for v in dict.fromkeys(iso[LAM]))
+            lines += [f"{heading(POLE)} with isotropic gains: {lo:+.4g} to {hi:+.4g} over "
+                      f"λ in {{{lams}}}: {'independent of λ' if same else 'varies with λ'}.", ""]
+    oracle = select(df, LQR_ORACLE)
+    if oracle.empty:
+        lines += [f"No row of {LQR_ORACLE.describe()} (the oracle with the default LQR gains) "
+                  "to contrast.", ""]
+    else:
         r = oracle.iloc[0]
-        lines.append(f"The oracle with LQR gains on `nominal` (results above): status {r.status},"
-                     f" track_x_rms = {fmt(r.track_x_rms)} m, track_x_max = "
-                     f"{fmt(r.track_x_max)} m, psi_max = {fmt(r.psi_max)} rad.")
-    return [*lines, ""]
+        parts = []
+        if POLE in oracle:
+            p = float(r[POLE])
+            parts.append(f"{heading(POLE)} = {fmt(p)}"
+                         + ("" if math.isnan(p) else " (stable)" if p < 0 else " (unstable)"))
+        parts.append(f"status {r.status}")
+        parts += [f"{m} = {fmt(r[m])} {METRIC_BY_NAME[m].unit}"
+                  for m in ("track_x_rms", "track_x_max", "psi_max")]
+        lines += [f"The oracle with the default LQR gains on nominal (`{r.estimator}`, seed "
+                  f"{int(r.seed)}): {', '.join(parts)} (docs/model.md §4: max |x - x_r| ≈ "
+                  "0.15 m, |psi| < 0.06 rad).", ""]
+    return lines
 
 
 def section_failed(df: pd.DataFrame) -> list[str]:
@@ -222,8 +262,7 @@ def section_cases(df: pd.DataFrame, manifest: Mapping[str, Any]) -> list[str]:
              "Every metric column of `results.csv` (§8): mean ± std over the seeds with status "
              "ok. The metrics, their units and the samples they are taken over:", "",
              *legend(shown_metrics(df)), ""]
-    descr = {v.get("name", k): v.get("description", "")
-             for k, v in (manifest.get("cases") or {}).items()}
+    descr = {k: v.get("description", "") for k, v in case_info(manifest).items()}
     for case in ordered(df["case"]):
         lines += [f"### {case}", ""]
         if descr.get(case):
@@ -288,27 +327,27 @@ def build_report(results_dir: Path, out_dir: Path) -> Path:
     csv_path = results_dir / "results.csv"
     if not csv_path.exists():
         raise FileNotFoundError(f"{csv_path}: no results.csv in this folder")
-    df = read_results(csv_path)
-    df["message"] = ["" if pd.isna(m) else str(m) for m in df["message"]]
     manifest = read_manifest(results_dir)
+    df = annotate(read_results(csv_path), manifest)
+    df["message"] = ["" if pd.isna(m) else str(m) for m in df["message"]]
     store = SeriesStore(results_dir)
-    params = RobotParams()
     fig_dir = out_dir / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
     for old in fig_dir.iterdir():
         if _OUR_FIGURE.match(old.name):
             old.unlink()
+    params = RobotParams()
     entries = make_figures(df, store, fig_dir, params)
-    claim_rows = claims_mod.evaluate_claims(df, store)
-    controller_rows = claims_mod.controller_finding()
+    judged, absent = evaluate_claims(df, store)
     lines = ["# twsbr-bench report", "",
              "State-and-mass estimators on a two-wheeled self-balancing robot: the adaptive "
-             "high-gain observer (AHGO) of Jmel et al. 2020 and its baselines, following "
-             "`model.md` (cited §N). Generated by `reports.build_report` from the results "
-             "folder below.", "",
+             "high-gain observer (AHGO) of Jmel et al. 2020 and its baselines. The equations "
+             "and definitions are those of the specification `docs/model.md` of the "
+             "twsbr-bench repository, cited §N. Generated by `reports.build_report` from the "
+             "results folder below alone: nothing is simulated here.", "",
              *section_run(df, manifest, results_dir), *section_params(params),
-             *section_summary(df), *section_claims(claim_rows),
-             *section_controller(controller_rows, df), *section_failed(df),
+             *section_summary(df), *section_claims(judged, absent),
+             *section_controller(df), *section_failed(df),
              *section_cases(df, manifest), *section_nees(df, store), *section_figures(entries)]
     path = out_dir / "REPORT.md"
     path.write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")

@@ -1,34 +1,24 @@
-"""The markdown report: sections, figures, claims (model.md §4, §8, §9)."""
+"""The markdown report, built from a results folder alone (model.md §4, §8, §9)."""
 
+import ast
+import json
 import math
 import re
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
+import reports.figures as figures_mod
 import reports.tables as tables_mod
 from benchmarks.cli import main
-from benchmarks.metrics import METRIC_BY_NAME, METRICS
-from benchmarks.results import COLUMNS, series_path
+from benchmarks.metrics import METRIC_BY_NAME
+from benchmarks.results import COLUMNS, read_results, series_path
 from benchmarks.series import RunSeries
 from plant import RobotParams
-from reports.claims import (
-    FAILS,
-    HOLDS,
-    MASS_ERR_C3,
-    MASS_ERR_C5,
-    NOT_MEASURED,
-    claim_c1,
-    claim_c2,
-    claim_c3,
-    claim_c4,
-    claim_c5,
-    claim_c6,
-    closed_loop_eigenvalues,
-    true_velocity_rms,
-)
+from reports.claims import CLAIMS, NOT_MEASURED
 from reports.figures import (
     SeriesStore,
     derived_estimates,
@@ -46,21 +36,47 @@ horizon = 2.0
 [sensor]
 noise_power = 1e-8
 """
+LAMS = (2.0, 5.0, 10.0, 20.0)
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
+def results(tmp_path_factory) -> Path:
+    """A results folder of the real ``twsbr-bench run``: ahgo, hgo, oracle on a short nominal."""
     base = tmp_path_factory.mktemp("report")
     case = base / "nominal.toml"
     case.write_text(SHORT)
-    results = base / "results"
+    out = base / "results"
     common = ["run", "--case", str(case), "--estimator", "ahgo", "--estimator", "hgo",
               "--estimator", "oracle", "--seeds", "2", "--quiet", "--jobs", "1",
-              "--out", str(results)]
+              "--out", str(out)]
     assert main(common) == 0
     assert main([*common, "--mode", "shadow"]) == 0
-    path = build_report(results, base / "out")
+    return out
+
+
+@pytest.fixture(scope="module")
+def report(results, tmp_path_factory):
+    path = build_report(results, tmp_path_factory.mktemp("out"))
     return path, path.read_text(encoding="utf-8")
+
+
+def section(text: str, index: int) -> str:
+    return text.split(f"\n## {SECTIONS[index]}\n")[1].split("\n## ")[0]
+
+
+@pytest.fixture
+def no_simulation(monkeypatch):
+    """Any simulation or controller construction during the test fails it."""
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the report ran an experiment")
+
+    monkeypatch.setattr("benchmarks.runner.simulate", forbidden)
+    monkeypatch.setattr("benchmarks.controller.TrackingController", forbidden)
+
+
+def copy_results(results: Path, dest: Path) -> Path:
+    shutil.copytree(results, dest)
+    return dest
 
 
 def test_report_has_every_section(report):
@@ -72,6 +88,23 @@ def test_report_has_every_section(report):
     assert "All 12 runs finished with status ok." in text
     for est in ("ahgo", "hgo", "oracle"):
         assert f"| nominal | {est} | 2/2 |" in text
+    header = text.split("\n## ")[0]
+    assert "`docs/model.md`" in header and "§N" in header
+    assert "../shared" not in text
+
+
+def test_the_report_code_reads_results_only():
+    """No ``../shared`` path, and of benchmarks only the results format, metrics and series."""
+    allowed = {"benchmarks.results", "benchmarks.metrics", "benchmarks.series"}
+    for path in Path(figures_mod.__file__).parent.glob("*.py"):
+        source = path.read_text(encoding="utf-8")
+        assert "../shared" not in source, path
+        for node in ast.walk(ast.parse(source)):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            for name in names:
+                assert not name.startswith("benchmarks") or name in allowed, (path, name)
+                assert name != "estimators" and not name.startswith("estimators."), path
 
 
 def test_report_figures_exist_and_are_png(report):
@@ -86,39 +119,120 @@ def test_report_figures_exist_and_are_png(report):
     assert {"fig02_x_tracking.png", "fig10_inertia_com.png", "cmp_mass_nominal.png",
             "cmp_track_nominal.png"} <= names
     # cases that were not run are skipped with the reason, not drawn
-    assert "`fig12_noise_mass` not drawn" in text and "`fig15_delay_mass` not drawn" in text
+    assert ("`fig12_noise_mass` not drawn: no row of disturbance_noise/ahgo/closed; no row of "
+            "disturbance_noise/ahgo (theta = 20)/closed.") in text
+    assert "`fig15_delay_mass` not drawn: no row of delay_5ms/ahgo/closed" in text
     # every figure has a caption
     assert len(re.findall(r"^\*Figure \d+: .+\*$", text, flags=re.M)) == len(links)
 
 
-def test_report_claims_not_measured_without_rows(report):
+def test_claims_of_absent_rows_are_left_out_in_one_line(report):
+    """A custom suite without the C4 (and C5, C6) rows: one line, no "not measured" rows."""
     _, text = report
-    rows = {line.split("|")[1].strip(): line for line in text.splitlines()
+    claims = section(text, 3)
+    rows = {line.split("|")[1].strip() for line in claims.splitlines()
             if re.match(r"\| C\d", line)}
-    assert set(rows) == {"C1", "C2", "C3", "C4", "C5", "C6", "C6 (UKF)"}
-    for claim in ("C4", "C5", "C6", "C6 (UKF)"):
-        assert f"**{NOT_MEASURED}**" in rows[claim], rows[claim]
-    for claim in ("C1", "C2", "C3"):
-        assert f"**{NOT_MEASURED}**" not in rows[claim], rows[claim]
+    assert rows == {"C1", "C2", "C3"}
+    notes = [line for line in claims.splitlines() if "not evaluated" in line]
+    assert len(notes) == 1
+    assert notes[0].startswith("C4, C5, C6, C6 (UKF) not evaluated: rows absent (C4: "
+                               "disturbance_noise/ahgo/closed, disturbance_noise/ahgo "
+                               "(theta = 20)/closed; C5: delay_5ms/ahgo/closed")
+    assert f"**{NOT_MEASURED}**" not in claims
 
 
-def test_report_controller_finding(report):
+def test_c3_is_judged_on_the_last_two_seconds(report, results):
     _, text = report
-    section = text.split(f"## {SECTIONS[4]}")[1].split("\n## ")[0]
-    assert section.count("| isotropic |") == 4 and "| lqr |" in section
-    assert section.count("diverged at t =") == 4
+    c3 = next(line for line in section(text, 3).splitlines() if line.startswith("| C3 |"))
+    df = read_results(results / "results.csv")
+    rows = df[(df["estimator"] == "ahgo") & (df["mode"] == "closed")]
+    end, final = rows["mass_end_err_pct"].max(), rows["mass_final_err_pct"].max()
+    assert f"mass_end_err_pct = {end:.3g} % (mass_final_err_pct = {final:.3g} %)" in c3
+    assert "last 2 s" in c3
+
+
+def _with_isotropic_rows(results: Path, dest: Path) -> Path:
+    """A copy of ``results`` with the rows of the isotropic jobs of the contract added.
+
+    Per-row ``controller`` JSON and ``ctrl_pole_max_re`` as the batch writes them; added here
+    when the folder predates them.
+    """
+    out = copy_results(results, dest)
+    df = read_results(out / "results.csv")
+    lqr = json.dumps({"gains": "lqr", "mass_grid": 0.05, "torque_limit": 50.0})
+    if "controller" not in df:
+        df.insert(df.columns.get_loc("options") + 1, "controller", lqr)
+    if "ctrl_pole_max_re" not in df:
+        df["ctrl_pole_max_re"] = -2.5
+    oracle = df[(df["estimator"] == "oracle") & (df["mode"] == "closed") & (df["seed"] == 0)]
+    iso = []
+    for i, lam in enumerate(LAMS):
+        r = oracle.iloc[0].copy()
+        r["estimator"] = f"oracle_isotropic_l{lam:g}"
+        r["controller"] = json.dumps({"gains": "isotropic", "lam": lam, "mass_grid": 0.05,
+                                      "torque_limit": 50.0})
+        r["status"], r["t_end"] = "diverged", 2.9 + 0.35 * i
+        r["ctrl_pole_max_re"] = 1.0123 + 1e-6 * i
+        iso.append(r)
+        shutil.copy(series_path(out, "nominal", "oracle", "closed", 0),
+                    series_path(out, "nominal", r["estimator"], "closed", 0))
+    df = pd.concat([df, pd.DataFrame(iso)], ignore_index=True)
+    df.to_csv(out / "results.csv", index=False)
+    return out
+
+
+def test_controller_section_from_the_isotropic_rows(results, tmp_path, monkeypatch,
+                                                    no_simulation):
+    folder = _with_isotropic_rows(results, tmp_path / "iso")
+    drawn = []
+    real_z = figures_mod._z
+
+    def spy(i, curves):
+        drawn.extend(curves)
+        return real_z(i, curves)
+
+    monkeypatch.setattr(figures_mod, "_z", spy)
+    text = build_report(folder, tmp_path / "out").read_text(encoding="utf-8")
+    ctrl = section(text, 4)
+    for lam in LAMS:
+        cells = f"| nominal | oracle_isotropic_l{lam:g} | closed | 0 | {lam:g} | 1.012 | diverged |"
+        assert cells in ctrl
+    assert ctrl.count("| diverged |") == 4
+    assert "+1.012 to +1.012" in ctrl and "independent of λ" in ctrl
+    assert "The oracle with the default LQR gains on nominal (`oracle`, seed 0)" in ctrl
+    assert "= -2.5 (stable), status ok" in ctrl and "track_x_rms = " in ctrl
+    assert "absent" not in ctrl
+    # the isotropic runs are not estimators to compare under the default controller
+    assert "oracle" in drawn and not [c for c in drawn if "isotropic" in c]
+
+
+def test_controller_finding_absent_when_its_rows_are_deleted(results, tmp_path, no_simulation):
+    folder = _with_isotropic_rows(results, tmp_path / "iso")
+    df = read_results(folder / "results.csv")
+    iso = df["controller"].str.contains('"isotropic"')
+    assert iso.sum() == 4
+    df[~iso].to_csv(folder / "results.csv", index=False)
+    ctrl = section(build_report(folder, tmp_path / "out").read_text(encoding="utf-8"), 4)
+    assert ("The isotropic-gain finding is absent from these results (no row with isotropic "
+            "gains); the suite `benchmarks/suites/paper.toml` has it.") in ctrl
+    assert "oracle_isotropic" not in ctrl and "| isotropic |" not in ctrl
+
+
+def test_older_folder_without_the_controller_columns(report):
+    _, text = report
+    assert "The isotropic-gain finding is absent from these results" in section(text, 4)
 
 
 def test_metric_headings_and_legend_come_from_the_records(report):
     _, text = report
     assert not hasattr(tables_mod, "METRIC_UNITS")
-    summary = text.split(f"\n## {SECTIONS[2]}\n")[1].split("\n## ")[0]
+    summary = section(text, 2)
     assert "| case | estimator | ok/total | " + " | ".join(heading(m) for m in SUMMARY) \
         in summary
     for m in SUMMARY:
         rec = METRIC_BY_NAME[m]
         assert f"- **{rec.title}** (`{m}`, {rec.unit}, {rec.window}): {rec.doc}" in summary
-    cases = text.split(f"\n## {SECTIONS[6]}\n")[1].split("\n## ")[0]
+    cases = section(text, 6)
     for rec in METRIC_BY_NAME.values():
         assert f"- **{rec.title}** (`{rec.name}`, {rec.unit}, {rec.window}): {rec.doc}" in cases
         assert f"| {rec.title} | `{rec.name}` | {rec.unit} |" in cases
@@ -127,142 +241,25 @@ def test_metric_headings_and_legend_come_from_the_records(report):
     assert heading("nees_mean") == "mean NEES" and heading("no_such_column") == "no_such_column"
 
 
-def test_report_of_an_empty_folder(tmp_path):
+def test_report_of_an_empty_folder(tmp_path, no_simulation):
     results = tmp_path / "results"
     results.mkdir()
     (results / "results.csv").write_text(",".join(COLUMNS) + "\n")
     text = build_report(results, tmp_path / "out").read_text()
     for title in SECTIONS:
         assert f"## {title}" in text
-    assert text.count(f"**{NOT_MEASURED}**") == 7
+    ids = ", ".join(c.id for c in CLAIMS)
+    assert f"{ids} not evaluated: rows absent (" in text
+    assert "The isotropic-gain finding is absent" in text
     with pytest.raises(FileNotFoundError):
         build_report(tmp_path / "nothing", tmp_path / "out2")
 
 
-# ---------------------------------------------------------------- claims on hand-made rows
+# ------------------------------------------------------------------------ series, figures
 
 
-def row(case, est, mode, seed=0, status="ok", **metrics):
-    out = {"case": case, "estimator": est, "mode": mode, "seed": seed, "status": status,
-           "message": "", "t_end": 20.0, **{m: math.nan for m in METRICS}}
-    out.update(metrics)
-    return out
-
-
-def frame(*rows):
-    return pd.DataFrame(list(rows))
-
-
-def test_c1_holds_fails_and_not_measured():
-    good = frame(row("nominal", "ahgo", "closed", track_x_rms=0.05, psi_max=0.05))
-    assert claim_c1(good).verdict == HOLDS
-    bad = frame(row("nominal", "ahgo", "closed", track_x_rms=0.05, psi_max=0.05),
-                row("nominal", "ahgo", "closed", seed=1, track_x_rms=0.15, psi_max=0.05))
-    assert claim_c1(bad).verdict == FAILS
-    diverged = frame(row("nominal", "ahgo", "closed", status="diverged", track_x_rms=0.01,
-                         psi_max=0.01))
-    assert claim_c1(diverged).verdict == FAILS
-    assert claim_c1(frame(row("nominal", "hgo", "closed"))).verdict == NOT_MEASURED
-
-
-def _series(velocity) -> RunSeries:
-    t = np.linspace(0.0, 5.0, 501)
-    n = t.size
-    x = np.zeros((n, 6))
-    x[:, 3:] = velocity
-    z3 = np.zeros((n, 3))
-    return RunSeries(t=t, x=x, mass=np.full(n, 6.0), u=np.zeros((n, 2)), y=z3, x_hat=x,
-                     mass_hat=np.full(n, 6.0), q_r=z3, qd_r=z3, qdd_r=z3)
-
-
-def test_c2_uses_the_true_velocity_rms_of_the_series():
-    rms = true_velocity_rms(_series([1.0, -2.0, 0.5]))
-    np.testing.assert_allclose(rms, [1.0, 2.0, 0.5])
-    loader = lambda *key: _series([1.0, 1.0, 1.0])  # noqa: E731
-    small = frame(row("nominal", "ahgo", "shadow", vel_x_rms=0.01, vel_psi_rms=0.05,
-                      vel_delta_rms=0.09))
-    assert claim_c2(small, loader).verdict == HOLDS
-    large = frame(row("nominal", "ahgo", "shadow", vel_x_rms=0.01, vel_psi_rms=0.2,
-                      vel_delta_rms=0.01))
-    assert claim_c2(large, loader).verdict == FAILS
-    assert claim_c2(small, lambda *key: None).verdict == NOT_MEASURED
-    assert claim_c2(frame(row("nominal", "ahgo", "closed")), loader).verdict == NOT_MEASURED
-
-
-def test_c3():
-    assert claim_c3(frame(row("nominal", "ahgo", "closed", mass_final_err_pct=0.3,
-                              mass_settle_s=2.0))).verdict == HOLDS
-    assert claim_c3(frame(row("nominal", "ahgo", "closed", mass_final_err_pct=3.0,
-                              mass_settle_s=2.0))).verdict == FAILS
-    assert claim_c3(frame(row("nominal", "ahgo", "closed", mass_final_err_pct=math.nan)
-                          )).verdict == FAILS
-
-
-def _c4_rows(std10, std20, track20=0.05):
-    rows = [row("nominal", "ahgo", "closed", mass_std_after10=0.01)]
-    for seed in range(2):
-        rows.append(row("disturbance_noise", "ahgo", "closed", seed, track_x_rms=0.07,
-                        psi_max=0.06, mass_std_after10=std10))
-        rows.append(row("disturbance_noise", "ahgo_theta20", "closed", seed,
-                        track_x_rms=track20, psi_max=0.06, mass_std_after10=std20))
-    return frame(*rows)
-
-
-def test_c4():
-    assert claim_c4(_c4_rows(1.0, 3.0)).verdict == HOLDS
-    assert claim_c4(_c4_rows(3.0, 1.0)).verdict == FAILS           # θ = 20 not noisier
-    assert claim_c4(_c4_rows(1.0, 3.0, track20=0.2)).verdict == FAILS  # tracking lost
-    assert claim_c4(_c4_rows(0.001, 3.0)).verdict == FAILS        # not noisier than nominal
-    no_theta20 = _c4_rows(1.0, 3.0)
-    no_theta20 = no_theta20[no_theta20["estimator"] != "ahgo_theta20"]
-    assert claim_c4(no_theta20).verdict == NOT_MEASURED
-
-
-def _c5_rows(x10, err10=0.3):
-    return frame(row("nominal", "ahgo", "closed", track_x_rms=0.064),
-                 row("delay_5ms", "ahgo", "closed", track_x_rms=0.066, mass_final_err_pct=0.2),
-                 row("delay_10ms", "ahgo", "closed", track_x_rms=x10,
-                     mass_final_err_pct=err10))
-
-
-def test_c5():
-    assert MASS_ERR_C5 == MASS_ERR_C3 == 1.0  # "barely changes rhô": rhô still converges (C3)
-    held = claim_c5(_c5_rows(0.07))
-    assert held.verdict == HOLDS
-    assert "mass_final_err_pct < 1 % (the C3 criterion)" in held.definition
-    assert claim_c5(_c5_rows(0.09)).verdict == FAILS
-    assert claim_c5(_c5_rows(0.065, err10=8.0)).verdict == FAILS
-    # the measured delay_10ms case: tracking within 20 % but rhô off by 4.6 %: it does not hold
-    assert claim_c5(_c5_rows(0.065, err10=4.6)).verdict == FAILS
-    assert claim_c5(_c5_rows(0.065, err10=0.99)).verdict == HOLDS
-    partial = _c5_rows(0.07)
-    result = claim_c5(partial[partial["case"] != "delay_10ms"])
-    assert result.verdict == NOT_MEASURED and "delay_5ms: track_x_rms" in result.measured
-
-
-def test_c6():
-    fails = frame(row("nominal", "ekf", "closed", mass_final_err_pct=12.0),
-                  row("nominal", "ekf", "shadow", status="diverged", t_end=3.0))
-    assert claim_c6(fails).verdict == HOLDS
-    converges = frame(row("nominal", "ekf", "closed", mass_final_err_pct=12.0),
-                      row("nominal", "ekf", "shadow", mass_final_err_pct=0.4))
-    assert claim_c6(converges).verdict == FAILS
-    assert claim_c6(converges.iloc[:1]).verdict == NOT_MEASURED
-    ukf = claim_c6(converges.replace({"ekf": "ukf"}), "ukf", claim="C6 (UKF)")
-    assert ukf.claim == "C6 (UKF)" and ukf.verdict == FAILS
-
-
-def test_closed_loop_eigenvalues_isotropic_unstable_lqr_stable():
-    iso = closed_loop_eigenvalues("isotropic", 5.0)
-    assert iso[0].real > 0.5
-    assert closed_loop_eigenvalues("lqr")[0].real < 0.0
-
-
-# ------------------------------------------------------------------------ tables, figures
-
-
-def test_series_store_gives_run_series_or_the_reason(report, tmp_path):
-    folder = shutil.copytree(report[0].parent.parent / "results", tmp_path / "s")
+def test_series_store_gives_run_series_or_the_reason(results, tmp_path):
+    folder = copy_results(results, tmp_path / "s")
     store = SeriesStore(folder)
     s = store("nominal", "ahgo", "closed", 0)
     assert isinstance(s, RunSeries) and s.x.shape == (s.n, 6) and s.x.dtype == np.float64
@@ -274,6 +271,12 @@ def test_series_store_gives_run_series_or_the_reason(report, tmp_path):
     assert "no such series file" in store.problem("nominal", "ekf", "closed", 0)
 
 
+def test_unreadable_series_skip_a_figure_with_the_reason(results, tmp_path, no_simulation):
+    folder = copy_results(results, tmp_path / "s")
+    series_path(folder, "nominal", "ahgo", "closed", 0).write_bytes(b"broken")
+    text = build_report(folder, tmp_path / "out").read_text(encoding="utf-8")
+    assert re.search(r"- `fig02_x_tracking` not drawn: .*nominal__ahgo__closed__0\.npz: not a "
+                     r"readable series file", text)
 
 
 def test_markdown_table_and_cells():
