@@ -223,6 +223,45 @@ def test_older_folder_without_the_controller_columns(report):
     assert "The isotropic-gain finding is absent from these results" in section(text, 4)
 
 
+def _edit_manifest(folder: Path, edit) -> None:
+    path = folder / "manifest.json"
+    manifest = json.loads(path.read_text())
+    for info in manifest["cases"].values():
+        edit(info)
+    path.write_text(json.dumps(manifest))
+
+
+def test_params_from_the_manifest(results, tmp_path, monkeypatch, no_simulation):
+    folder = copy_results(results, tmp_path / "params")
+    _edit_manifest(folder, lambda info: info["params"].update(l=0.7, m_l=3.5))
+    seen = []
+    real = figures_mod.derived_estimates
+
+    def spy(x_hat, mass_hat, x, mass, params):
+        seen.append(params)
+        return real(x_hat, mass_hat, x, mass, params)
+
+    monkeypatch.setattr(figures_mod, "derived_estimates", spy)
+    text = build_report(folder, tmp_path / "out").read_text(encoding="utf-8")
+    params = section(text, 1)
+    assert "| l | m | height of the payload on the stem | **0.7** (default 0.5) |" in params
+    assert "| m_l | kg |" in params and "**3.5** (default 4) |" in params
+    assert f"| R | m | wheel radius | {RobotParams().R:g} |" in params
+    assert "value (nominal)" in params and "Not recorded" not in params
+    assert [(p.l, p.m_l) for p in seen] == [(0.7, 3.5)]        # Fig. 10 uses them too
+
+
+def test_params_absent_from_the_manifest_are_said(results, tmp_path, no_simulation):
+    folder = copy_results(results, tmp_path / "params")
+    _edit_manifest(folder, lambda info: info.pop("params"))
+    text = build_report(folder, tmp_path / "out").read_text(encoding="utf-8")
+    params = section(text, 1)
+    assert "**Not recorded:** manifest.json records no robot parameters for case nominal." \
+        in params
+    assert "value (nominal (defaults: not recorded))" in params
+    assert "none recorded in manifest.json for nominal" in section(text, 8)
+
+
 def test_metric_headings_and_legend_come_from_the_records(report):
     _, text = report
     assert not hasattr(tables_mod, "METRIC_UNITS")
@@ -251,6 +290,7 @@ def test_report_of_an_empty_folder(tmp_path, no_simulation):
     ids = ", ".join(c.id for c in CLAIMS)
     assert f"{ids} not evaluated: rows absent (" in text
     assert "The isotropic-gain finding is absent" in text
+    assert "value (defaults: no case in these results)" in text
     with pytest.raises(FileNotFoundError):
         build_report(tmp_path / "nothing", tmp_path / "out2")
 
