@@ -2,10 +2,11 @@
 
 The paper's figures (§7: nominal Figs 2–10, disturbance + noise Figs 11–13, delays Figs
 14–16) are redrawn from the saved series of the AHGO closed loop (lowest seed present, seed 0
-in the default suite). The comparison figures put every estimator of a case on one axis:
-mass estimates in shadow mode (identical data, §6) and tracking errors in closed loop. Each
-estimator keeps one colour throughout. A figure whose series are absent is skipped, with the
-reason.
+in the default suite); its runs are found by estimator name and options (θ = 20 in
+disturbance_noise), not by label. The comparison figures put every estimator of a case run
+under the default controller on one axis: mass estimates in shadow mode (identical data, §6)
+and tracking errors in closed loop. Each estimator keeps one colour throughout. A figure
+whose rows or series are absent is skipped, with the reason.
 
 Figures are drawn on :class:`matplotlib.figure.Figure` objects with an Agg canvas (no pyplot,
 no global state) and saved without the ``Software`` PNG tag, so the files depend only on the
@@ -26,11 +27,14 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from benchmarks.results import series_path
+from benchmarks.series import RunSeries
 from plant import RobotParams
 from plant._jit import jit
+from plant.errors import ResultsError
 from plant.kernels import inertias
+from reports.rows import DEFAULT_GAINS, GAINS, RowSpec, label_of, select
+from reports.tables import ordered
 
-Series = Mapping[str, np.ndarray]
 DPI = 100
 #: Colours of the estimators known in advance; others get the remaining tab10 colours.
 FIXED_COLORS: dict[str, str] = {
@@ -60,29 +64,35 @@ class FigureEntry:
 
 
 class SeriesStore:
-    """Load (and cache) ``series/<case>__<estimator>__<mode>__<seed>.npz`` as float64 arrays.
+    """Load (and cache) ``series/<case>__<estimator>__<mode>__<seed>.npz`` as :class:`RunSeries`.
 
-    Calling it with ``(case, estimator, mode, seed)`` returns the arrays, or ``None`` when the
-    file is absent or unreadable; it is a :data:`reports.claims.SeriesLoader`.
+    Calling it with ``(case, estimator label, mode, seed)`` returns the series, or ``None``
+    when the file is absent or unreadable (:meth:`problem` then says why); it is a
+    :data:`reports.claims.SeriesLoader`.
     """
 
     def __init__(self, results_dir: Path) -> None:
         self.results_dir = Path(results_dir)
-        self._cache: dict[tuple[str, str, str, int], dict[str, np.ndarray] | None] = {}
+        self._cache: dict[tuple[str, str, str, int], RunSeries | ResultsError] = {}
 
-    def __call__(self, case: str, estimator: str, mode: str,
-                 seed: int) -> dict[str, np.ndarray] | None:
-        """The series of one run, or ``None``."""
+    def _load(self, case: str, estimator: str, mode: str, seed: int) -> RunSeries | ResultsError:
         key = (str(case), str(estimator), str(mode), int(seed))
         if key not in self._cache:
-            path = series_path(self.results_dir, *key)
             try:
-                with np.load(path) as data:
-                    self._cache[key] = {k: np.asarray(data[k], dtype=np.float64)
-                                        for k in data.files}
-            except (OSError, ValueError, KeyError):
-                self._cache[key] = None
+                self._cache[key] = RunSeries.load(series_path(self.results_dir, *key))
+            except ResultsError as exc:
+                self._cache[key] = exc
         return self._cache[key]
+
+    def __call__(self, case: str, estimator: str, mode: str, seed: int) -> RunSeries | None:
+        """The series of one run, or ``None``."""
+        s = self._load(case, estimator, mode, seed)
+        return s if isinstance(s, RunSeries) else None
+
+    def problem(self, case: str, estimator: str, mode: str, seed: int) -> str:
+        """Why the series of one run is not available (``""`` when it is)."""
+        s = self._load(case, estimator, mode, seed)
+        return "" if isinstance(s, RunSeries) else str(s)
 
 
 def estimator_colors(labels: Sequence[str]) -> dict[str, str]:
@@ -183,11 +193,11 @@ def _mass_limits(ax: Axes, curves: Sequence[np.ndarray], truth: np.ndarray) -> N
 # ---------------------------------------------------------------------- paper figures 2-10
 
 
-Builder = Callable[[], Figure | str]
+Builder = Callable[[], Figure]
 
 
-def _paper_nominal(s: Series, label: str, color: str, params: RobotParams) -> dict[str, Builder]:
-    t, x, xh, qr, qdr = s["t"], s["x"], s["x_hat"], s["q_r"], s["qd_r"]
+def _paper_nominal(s: RunSeries, label: str, color: str, params: RobotParams) -> dict[str, Builder]:
+    t, x, xh, qr, qdr = s.t, s.x, s.x_hat, s.q_r, s.qd_r
     est = {"color": color, "lw": 1.2, "label": f"estimate ({label})"}
     true = {"color": "black", "lw": 1.2, "label": "true"}
 
@@ -227,22 +237,22 @@ def _paper_nominal(s: Series, label: str, color: str, params: RobotParams) -> di
 
     def fig08() -> Figure:
         fig, (ax,) = new_figure()
-        ax.plot(t, s["mass"], **TRUTH, label="true M")
-        ax.plot(t, s["mass_hat"], color=color, lw=1.4, label=f"rhô ({label})")
-        _mass_limits(ax, [s["mass_hat"]], s["mass"])
+        ax.plot(t, s.mass, **TRUTH, label="true M")
+        ax.plot(t, s.mass_hat, color=color, lw=1.4, label=f"rhô ({label})")
+        _mass_limits(ax, [s.mass_hat], s.mass)
         _finish(ax, "body mass (kg)", "Fig. 8: mass estimate rhô and true M")
         return fig
 
     def fig09() -> Figure:
         fig, axes = new_figure(2, height=2.4)
-        axes[0].plot(t, s["u"][:, 0], color=color, lw=1.0, label="tau_psi")
+        axes[0].plot(t, s.u[:, 0], color=color, lw=1.0, label="tau_psi")
         _finish(axes[0], "tau_psi (N m)", "Fig. 9: control inputs")
-        axes[1].plot(t, s["u"][:, 1], color=color, lw=1.0, label="tau_delta")
+        axes[1].plot(t, s.u[:, 1], color=color, lw=1.0, label="tau_delta")
         _finish(axes[1], "tau_delta (N m)")
         return fig
 
     def fig10() -> Figure:
-        d = derived_estimates(xh, s["mass_hat"], x, s["mass"], params)
+        d = derived_estimates(xh, s.mass_hat, x, s.mass, params)
         fig, axes = new_figure(2, height=2.4)
         axes[0].plot(t, d["I3"], **TRUTH, label="true I3(psi, M)")
         axes[0].plot(t, d["I3_hat"], color=color, lw=1.2, label="Î3 = I3(psî, rhô)")
@@ -285,39 +295,39 @@ def _z(i: int, curves: Mapping[str, object]) -> float:
     return 2.0 + len(curves) - i
 
 
-def _tracking_errors(axes: Sequence[Axes], curves: Mapping[str, tuple[Series, str]],
+def _tracking_errors(axes: Sequence[Axes], curves: Mapping[str, tuple[RunSeries, str]],
                      title: str) -> None:
     for i, (lab, (s, color)) in enumerate(curves.items()):
-        e = s["x"][:, :3] - s["q_r"]
+        e = s.x[:, :3] - s.q_r
         kw = {"color": color, "lw": 1.0, "label": lab, "zorder": _z(i, curves)}
-        axes[0].plot(s["t"], e[:, 0], **kw)
-        axes[1].plot(s["t"], s["x"][:, 1], **kw)
-        axes[2].plot(s["t"], e[:, 2], **kw)
+        axes[0].plot(s.t, e[:, 0], **kw)
+        axes[1].plot(s.t, s.x[:, 1], **kw)
+        axes[2].plot(s.t, e[:, 2], **kw)
     _finish(axes[0], "x - x_r (m)", title)
     _finish(axes[1], "psi (rad)", legend=False)
     _finish(axes[2], "delta - delta_r (rad)", legend=False)
 
 
-def _masses(ax: Axes, curves: Mapping[str, tuple[Series, str]], title: str) -> None:
+def _masses(ax: Axes, curves: Mapping[str, tuple[RunSeries, str]], title: str) -> None:
     truth = next(iter(curves.values()))[0]
-    ax.plot(truth["t"], truth["mass"], **TRUTH, label="true M")
+    ax.plot(truth.t, truth.mass, **TRUTH, label="true M")
     for i, (lab, (s, color)) in enumerate(curves.items()):
-        ax.plot(s["t"], s["mass_hat"], color=color, lw=1.0, label=lab, alpha=0.9,
+        ax.plot(s.t, s.mass_hat, color=color, lw=1.0, label=lab, alpha=0.9,
                 zorder=_z(i, curves))
-    _mass_limits(ax, [s["mass_hat"] for s, _ in curves.values()], truth["mass"])
+    _mass_limits(ax, [s.mass_hat for s, _ in curves.values()], truth.mass)
     _finish(ax, "body mass (kg)", title)
 
 
-def _inputs(axes: Sequence[Axes], curves: Mapping[str, tuple[Series, str]], title: str) -> None:
+def _inputs(axes: Sequence[Axes], curves: Mapping[str, tuple[RunSeries, str]], title: str) -> None:
     for i, (lab, (s, color)) in enumerate(curves.items()):
         kw = {"color": color, "lw": 0.8, "label": lab, "alpha": 0.85, "zorder": _z(i, curves)}
-        axes[0].plot(s["t"], s["u"][:, 0], **kw)
-        axes[1].plot(s["t"], s["u"][:, 1], **kw)
+        axes[0].plot(s.t, s.u[:, 0], **kw)
+        axes[1].plot(s.t, s.u[:, 1], **kw)
     _finish(axes[0], "tau_psi (N m)", title)
     _finish(axes[1], "tau_delta (N m)", legend=False)
 
 
-def _group_builders(curves: Mapping[str, tuple[Series, str]], what: str,
+def _group_builders(curves: Mapping[str, tuple[RunSeries, str]], what: str,
                     figs: tuple[int, int, int], split_mass: bool = False) -> dict[str, Builder]:
     """Tracking, mass and input figures of a group of runs (paper Figs 11–13 and 14–16).
 
@@ -353,8 +363,18 @@ def _group_builders(curves: Mapping[str, tuple[Series, str]], what: str,
 # ----------------------------------------------------------------------------- assembling
 
 
+#: The runs of the paper's figures (§7): the AHGO at θ = 10 in every case, θ = 20 in
+#: disturbance_noise (Figs 11-13), all closed loop with the default controller.
+PAPER_ESTIMATOR = "ahgo"
+THETA20 = RowSpec("disturbance_noise", PAPER_ESTIMATOR, "closed", (("theta", 20.0),))
+
+
+def _paper_run(case: str) -> RowSpec:
+    return RowSpec(case, PAPER_ESTIMATOR, "closed")
+
+
 def first_seed(df: pd.DataFrame, case: str, estimator: str, mode: str) -> int:
-    """The lowest seed of (case, estimator, mode) in ``df`` (0 when there is none)."""
+    """The lowest seed of (case, estimator label, mode) in ``df`` (0 when there is none)."""
     sel = ((df["case"].astype(str) == case) & (df["estimator"].astype(str) == estimator)
            & (df["mode"].astype(str) == mode))
     seeds = df.loc[sel, "seed"]
@@ -362,93 +382,110 @@ def first_seed(df: pd.DataFrame, case: str, estimator: str, mode: str) -> int:
 
 
 def make_figures(df: pd.DataFrame, store: SeriesStore, fig_dir: Path,
-                 params: RobotParams | None = None,
-                 estimator: str = "ahgo", high_gain: str = "ahgo_theta20") -> list[FigureEntry]:
+                 params: RobotParams | None) -> list[FigureEntry]:
     """Draw every figure of the report into ``fig_dir``; return them in report order.
 
     Parameters
     ----------
     df : pandas.DataFrame
-        The results table (decides which runs exist and their seeds).
+        The results table, :func:`reports.rows.annotate`-d (decides which runs exist, their
+        labels and seeds).
     store : SeriesStore
         Loader of the saved series.
     fig_dir : pathlib.Path
         Output folder of the PNG files.
-    params : RobotParams, optional
-        Known parameters for the derived estimates of Fig. 10 (default: ``RobotParams()``).
-    estimator, high_gain : str
-        Labels of the AHGO at θ = 10 and θ = 20.
+    params : RobotParams or None
+        Robot parameters of the nominal case as recorded in the manifest, for the derived
+        estimates of Fig. 10; ``None``: not recorded, the :class:`plant.RobotParams` defaults
+        are used and Fig. 10's caption says so.
     """
-    params = params or RobotParams()
     labels = list(dict.fromkeys(str(e) for e in df["estimator"])) if not df.empty else []
     colors = estimator_colors(labels)
     entries: list[FigureEntry] = []
 
-    def get(case: str, est: str, mode: str) -> Series | None:
-        return store(case, est, mode, first_seed(df, case, est, mode))
+    def get(spec: RowSpec) -> tuple[str, RunSeries | str]:
+        """The label and series of the lowest seed of ``spec``, or the reason there is none."""
+        rows = select(df, spec)
+        if rows.empty:
+            return "", f"no row of {spec.describe()}"
+        label, seed = str(rows["estimator"].iloc[0]), int(rows["seed"].min())
+        s = store(spec.case, label, spec.mode, seed)
+        return label, s if s is not None else store.problem(spec.case, label, spec.mode, seed)
 
     def emit(name: str, caption: str, group: str, build: Builder | None, why: str = "") -> None:
         if build is None:
             entries.append(FigureEntry(name, caption, group, None, why))
             return
-        fig = build()
-        if isinstance(fig, str):
-            entries.append(FigureEntry(name, caption, group, None, fig))
-            return
-        entries.append(FigureEntry(name, caption, group, save_figure(fig, fig_dir / f"{name}.png")))
+        entries.append(FigureEntry(name, caption, group,
+                                   save_figure(build(), fig_dir / f"{name}.png")))
 
     # nominal, Figs 2-10
-    nominal = get("nominal", estimator, "closed")
-    color = colors.get(estimator, FIXED_COLORS["ahgo"])
-    seed = first_seed(df, "nominal", estimator, "closed")
-    builders = _paper_nominal(nominal, estimator, color, params) if nominal else {}
+    label, nominal = get(_paper_run("nominal"))
+    fig10_params = params or RobotParams()
+    builders = (_paper_nominal(nominal, label, colors.get(label, FIXED_COLORS["ahgo"]),
+                               fig10_params) if isinstance(nominal, RunSeries) else {})
+    seed = first_seed(df, "nominal", label, "closed")
     for name, caption in PAPER_NOMINAL_CAPTIONS.items():
-        emit(name, f"{caption}; {estimator} closed loop, nominal, seed {seed}.", "paper",
-             builders.get(name), f"series of nominal/{estimator}/closed missing")
+        if name == "fig10_inertia_com" and params is None:
+            caption += (" (robot parameters: the plant.RobotParams defaults, none recorded in "
+                        "manifest.json for nominal)")
+        emit(name, f"{caption}; {label} closed loop, nominal, seed {seed}.", "paper",
+             builders.get(name), str(nominal))
 
     # disturbance + noise, Figs 11-13
-    noise: dict[str, tuple[Series, str]] = {}
-    for est, theta in ((estimator, 10), (high_gain, 20)):
-        s = get("disturbance_noise", est, "closed")
-        if s is not None:
-            noise[f"{est} (θ = {theta})"] = (s, colors.get(est, FIXED_COLORS.get(est, "C0")))
-    why = f"series of disturbance_noise/{{{estimator}, {high_gain}}}/closed missing"
+    noise: dict[str, tuple[RunSeries, str]] = {}
+    why = []
+    for spec, theta in ((_paper_run("disturbance_noise"), 10), (THETA20, 20)):
+        lab, s = get(spec)
+        if isinstance(s, RunSeries):
+            noise[f"{lab} (θ = {theta})"] = (s, colors[lab])
+        else:
+            why.append(s)
     group = (_group_builders(noise, "disturbance + noise", (11, 12, 13), split_mass=True)
              if noise else {})
+    lab10 = label_of(df, _paper_run("disturbance_noise")) or PAPER_ESTIMATOR
     suffix = ("closed loop, disturbance_noise, seed "
-              f"{first_seed(df, 'disturbance_noise', estimator, 'closed')}")
+              f"{first_seed(df, 'disturbance_noise', lab10, 'closed')}")
+    if why:
+        suffix += f"; missing: {'; '.join(why)}"
     emit("fig11_noise_tracking", f"tracking errors x - x_r, psi, delta - delta_r at θ = 10 and "
-         f"θ = 20 (paper Fig. 11); {suffix}.", "paper", group.get("track"), why)
+         f"θ = 20 (paper Fig. 11); {suffix}.", "paper", group.get("track"), "; ".join(why))
     emit("fig12_noise_mass", f"mass estimates at θ = 10 and θ = 20 (paper Fig. 12); {suffix}.",
-         "paper", group.get("mass"), why)
+         "paper", group.get("mass"), "; ".join(why))
     emit("fig13_noise_inputs", f"inputs at θ = 10 and θ = 20 (paper Fig. 13); {suffix}.",
-         "paper", group.get("inputs"), why)
+         "paper", group.get("inputs"), "; ".join(why))
 
     # delays, Figs 14-16
-    delay: dict[str, tuple[Series, str]] = {}
+    delay: dict[str, tuple[RunSeries, str]] = {}
+    why = []
     for case in ("nominal", "delay_5ms", "delay_10ms"):
-        s = get(case, estimator, "closed")
-        if s is not None:
+        _, s = get(_paper_run(case))
+        if isinstance(s, RunSeries):
             delay[DELAY_LABELS[case]] = (s, DELAY_COLORS[case])
+        elif case != "nominal":
+            why.append(s)
     has_delay = any(c != DELAY_LABELS["nominal"] for c in delay)
-    why = f"series of delay_5ms/{estimator}/closed and delay_10ms/{estimator}/closed missing"
     group = _group_builders(delay, "delays on y and u", (14, 15, 16)) if has_delay else {}
-    suffix = f"{estimator} closed loop, nominal against delays of 5 and 10 ms on y and u"
-    emit("fig14_delay_tracking", f"tracking errors with delays (paper Fig. 14); {suffix}.",
-         "paper", group.get("track"), why)
-    emit("fig15_delay_mass", f"mass estimates with delays (paper Fig. 15); {suffix}.", "paper",
-         group.get("mass"), why)
-    emit("fig16_delay_inputs", f"inputs with delays (paper Fig. 16); {suffix}.", "paper",
-         group.get("inputs"), why)
+    suffix = (f"{PAPER_ESTIMATOR} (θ = 10) closed loop, nominal against delays of 5 and 10 ms "
+              "on y and u")
+    for name, what, number, key in (("fig14_delay_tracking", "tracking errors", 14, "track"),
+                                    ("fig15_delay_mass", "mass estimates", 15, "mass"),
+                                    ("fig16_delay_inputs", "inputs", 16, "inputs")):
+        emit(name, f"{what} with delays (paper Fig. {number}); {suffix}.", "paper",
+             group.get(key), "; ".join(why))
 
-    # comparisons per case
-    cases = list(dict.fromkeys(str(c) for c in df["case"])) if not df.empty else []
-    for case in cases:
-        in_case = df[df["case"].astype(str) == case]
-        ests = list(dict.fromkeys(str(e) for e in in_case["estimator"]))
+    # comparisons per case, between the estimators under the default controller (§4)
+    default = df[df[GAINS] == DEFAULT_GAINS] if not df.empty else df
+    for case in ordered(default["case"]):
+        in_case = default[default["case"].astype(str) == case]
+        ests = ordered(in_case["estimator"])
+
+        def series(est: str, mode: str, case: str = case) -> RunSeries | None:
+            return store(case, est, mode, first_seed(default, case, est, mode))
+
         shadow = {e: (s, colors[e]) for e in ests if e != "oracle"
-                  and (s := get(case, e, "shadow")) is not None}
-        closed = {e: (s, colors[e]) for e in ests if (s := get(case, e, "closed")) is not None}
+                  and (s := series(e, "shadow")) is not None}
+        closed = {e: (s, colors[e]) for e in ests if (s := series(e, "closed")) is not None}
 
         def cmp_mass(case: str = case, shadow: dict = shadow) -> Figure:
             fig, (ax,) = new_figure()
@@ -458,16 +495,16 @@ def make_figures(df: pd.DataFrame, store: SeriesStore, fig_dir: Path,
         def cmp_track(case: str = case, closed: dict = closed) -> Figure:
             fig, (ax,) = new_figure()
             for i, (lab, (s, c)) in enumerate(closed.items()):
-                ax.plot(s["t"], s["x"][:, 0] - s["q_r"][:, 0], color=c, lw=1.0, label=lab,
+                ax.plot(s.t, s.x[:, 0] - s.q_r[:, 0], color=c, lw=1.0, label=lab,
                         zorder=_z(i, closed))
             _finish(ax, "x - x_r (m)", f"{case}: tracking error x - x_r, closed loop")
             return fig
 
         emit(f"cmp_mass_{case}", f"{case}: mass estimate of every estimator on the same data "
-             f"(shadow mode, seed {first_seed(df, case, ests[0], 'shadow')}); the oracle is "
-             "the truth.", "comparison", cmp_mass if shadow else None,
+             f"(shadow mode, seed {first_seed(default, case, ests[0], 'shadow')}); the oracle "
+             "is the truth.", "comparison", cmp_mass if shadow else None,
              f"no shadow series of {case}")
         emit(f"cmp_track_{case}", f"{case}: tracking error x - x_r with each estimator in the "
-             f"loop (closed loop, seed {first_seed(df, case, ests[0], 'closed')}).",
+             f"loop (closed loop, seed {first_seed(default, case, ests[0], 'closed')}).",
              "comparison", cmp_track if closed else None, f"no closed-loop series of {case}")
     return entries
