@@ -27,7 +27,6 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from benchmarks.cases import get_case
@@ -73,14 +72,6 @@ def row_config(plan: Plan, job: Job, spec: EstimatorSpec, code: str) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-def save_series(path: Path, run: RunResult, every: int) -> None:
-    """Save every ``every``-th sample of the run's series (float32, compressed)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {k: np.asarray(v[::every], dtype=np.float32) for k, v in run.series.items()}
-    arrays["t"] = np.asarray(run.series["t"][::every], dtype=np.float64)
-    np.savez_compressed(path, **arrays)
-
-
 def _rows(job: Job, results: list[RunResult]) -> list[dict[str, Any]]:
     rows = []
     for spec, res in zip(job.specs, results, strict=True):
@@ -110,8 +101,8 @@ def run_job(job: Job, root_seed: int, gains: str, out: str | None,
                 for s in job.specs]
     if out is not None and series_every > 0:
         for res in results:
-            save_series(series_path(Path(out), job.case, res.estimator, job.mode, job.seed),
-                        res, series_every)
+            res.series.save(series_path(Path(out), job.case, res.estimator, job.mode,
+                                        job.seed), series_every)
     return _rows(job, results)
 
 

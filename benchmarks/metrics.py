@@ -200,11 +200,21 @@ def mass_end_error_pct(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray,
 
 
 def compute_metrics(run: RunResult) -> dict[str, float]:
-    """All §8 metrics of one run; NaN where a metric has no samples (a short diverged run)."""
+    """All §8 metrics of one run, in the order of :data:`METRICS`.
+
+    Parameters
+    ----------
+    run : RunResult
+        The run; its :class:`~benchmarks.series.RunSeries` and update times.
+
+    Returns
+    -------
+    dict of str to float
+        NaN where a metric has no samples (a short diverged run).
+    """
     s = run.series
-    t, x, x_hat = s["t"], s["x"], s["x_hat"]
-    q_r = s["q_r"]
-    m, m_hat, u = s["mass"], s["mass_hat"], s["u"]
+    t, x, x_hat, q_r = s.t, s.x, s.x_hat, s.q_r
+    m, m_hat, u = s.mass, s.mass_hat, s.u
     e_track = x[:, :3] - q_r
     vel = t >= VEL_FROM
     e_vel = x_hat[vel, 3:] - x[vel, 3:]
@@ -240,6 +250,5 @@ def compute_metrics(run: RunResult) -> dict[str, float]:
     out["update_us_mean"] = float(np.mean(us)) if us.size else float("nan")
     out["update_us_median"] = float(np.median(us)) if us.size else float("nan")
     out["update_us_p95"] = float(np.percentile(us, 95)) if us.size else float("nan")
-    nees = s.get("nees")
-    out["nees_mean"] = float(np.nanmean(nees)) if nees is not None else float("nan")
+    out["nees_mean"] = float(np.nanmean(s.nees)) if s.nees is not None else float("nan")
     return {k: out[k] for k in METRICS}

@@ -21,6 +21,7 @@ import numpy as np
 import estimators
 from benchmarks.cases import Case
 from benchmarks.controller import TrackingController
+from benchmarks.series import RunSeries
 from estimators.base import Estimate, Estimator, EstimatorSetup
 from estimators.oracle import Oracle
 
@@ -48,16 +49,34 @@ class EstimatorSpec:
 
 @dataclass
 class RunResult:
-    """The outcome of one (case, estimator, seed, mode) run: status and time series."""
+    """The outcome of one (case, estimator, seed, mode) run: status and time series.
+
+    Attributes
+    ----------
+    case, estimator, mode : str
+        The run's case, estimator label and mode.
+    seed : int
+        The run's seed.
+    series : RunSeries
+        Its samples, up to the end of the run (a diverged run stops early).
+    status : {"ok", "diverged", "error"}
+        How it ended; ``message`` says why when not ``ok``.
+    t_end : float
+        Time of the last sample (s).
+    update_s : ndarray, shape (n - 1,)
+        Wall time of each estimator update (s), NaN where none was made.
+    nan_samples : int
+        Measurements that were missing and not used.
+    """
 
     case: str
     estimator: str
     seed: int
     mode: str
+    series: RunSeries
     status: str = "ok"
     message: str = ""
     t_end: float = float("nan")
-    series: dict[str, np.ndarray] = field(default_factory=dict)
     update_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
     nan_samples: int = 0
 
@@ -201,17 +220,19 @@ def simulate(
         status, message = tr.status, tr.message
         if status == "ok" and plant_status != "ok":
             status, message = plant_status, plant_message
-        series = {
-            "t": t[:end], "x": x[:end], "mass": mass[:end], "u": u[:end], "y": y_log[:end],
-            "x_hat": tr.x_hat[:end], "mass_hat": tr.mass_hat[:end],
-            "q_r": q_r[:end], "qd_r": qd_r[:end], "qdd_r": qdd_r[:end],
-        }
-        if tr.nees is not None and np.any(np.isfinite(tr.nees[:end])):
-            series["nees"] = tr.nees[:end]
-            series["cov_diag"] = tr.cov_diag[:end]
+        # the covariance fields only for an estimator that gave a covariance
+        nees = tr.nees[:end] if tr.nees is not None else None
+        cov = tr.cov_diag[:end] if tr.cov_diag is not None else None
+        with_cov = nees is not None and bool(np.any(np.isfinite(nees)))
+        series = RunSeries(
+            t=t[:end], x=x[:end], mass=mass[:end], u=u[:end], y=y_log[:end],
+            x_hat=tr.x_hat[:end], mass_hat=tr.mass_hat[:end],
+            q_r=q_r[:end], qd_r=qd_r[:end], qdd_r=qdd_r[:end],
+            nees=nees if with_cov else None, cov_diag=cov if with_cov else None,
+        )
         results.append(RunResult(
-            case=case.name, estimator=lab, seed=int(seed), mode=mode, status=status,
-            message=message, t_end=float(t[end - 1]) if end else 0.0, series=series,
+            case=case.name, estimator=lab, seed=int(seed), mode=mode, series=series,
+            status=status, message=message, t_end=float(t[end - 1]) if end else 0.0,
             update_s=tr.update_s[: max(end - 1, 0)], nan_samples=ests[lab].nan_samples,
         ))
     return results

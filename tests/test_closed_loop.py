@@ -65,7 +65,7 @@ def test_small_delay_barely_changes_tracking(nominal):
 def test_mass_step_is_tracked_by_the_ahgo():
     res, m = _run("mass_step")
     assert res.status == "ok"
-    assert res.series["mass"][-1] == 8.0
+    assert res.series.mass[-1] == 8.0
     assert m["mass_final_err_pct"] < 2.0
     assert m["mass_settle_s"] > 10.0  # it had to re-converge after the step
 
@@ -110,16 +110,15 @@ def test_diverging_run_reports_time_and_metrics_of_the_truncated_series():
     assert res.status == "diverged" and "psi" in res.message
     assert 10.0 < res.t_end < 25.0  # after the mass step, before the horizon
     # the last recorded sample is the diverged one, and only that one
-    assert abs(s["x"][-1, 1]) > PSI_DIVERGED
-    assert np.all(np.abs(s["x"][:-1, 1]) <= PSI_DIVERGED)
+    assert abs(s.x[-1, 1]) > PSI_DIVERGED
+    assert np.all(np.abs(s.x[:-1, 1]) <= PSI_DIVERGED)
     n = int(round(res.t_end / 1e-3)) + 1
-    for key in ("t", "x", "x_hat", "mass", "mass_hat", "u", "y", "q_r", "qd_r", "qdd_r"):
-        assert len(s[key]) == n, key
-    assert s["t"][-1] == pytest.approx(res.t_end)
+    assert s.n == n and {len(v) for v in s.arrays().values()} == {n}
+    assert s.t[-1] == pytest.approx(res.t_end)
     assert len(res.update_s) == n - 1
     # metrics over the truncated series, not the planned horizon
-    e_x = s["x"][:, 0] - s["q_r"][:, 0]
+    e_x = s.x[:, 0] - s.q_r[:, 0]
     assert m["track_x_rms"] == pytest.approx(np.sqrt(np.mean(e_x**2)), rel=1e-12)
-    assert m["psi_max"] == pytest.approx(abs(s["x"][-1, 1]), rel=1e-12)
+    assert m["psi_max"] == pytest.approx(abs(s.x[-1, 1]), rel=1e-12)
     assert m["mass_final_err_kg"] == pytest.approx(3.0)  # the HGO keeps 5 kg, M(T) = 8 kg
     assert m["mass_settle_s"] == np.inf

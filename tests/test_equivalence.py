@@ -50,7 +50,7 @@ SCRIPT = textwrap.dedent("""
         case = dataclasses.replace(get_case(case_name), horizon=horizon)
         run = simulate(case, [EstimatorSpec("ahgo", "ahgo")], seed=seed)[0]
         arrays[f"{case_name}/status"] = np.array(run.status)
-        for key, value in run.series.items():
+        for key, value in run.series.arrays().items():
             arrays[f"{case_name}/{key}"] = value
     np.savez(out, **arrays)
 """)
@@ -104,9 +104,9 @@ def test_pure_and_compiled_series_agree(pure_runs, case_name):
     case = dataclasses.replace(get_case(case_name), horizon=HORIZON)
     run = simulate(case, [EstimatorSpec("ahgo", "ahgo")], seed=SEED)[0]
     assert run.status == "ok" and str(pure_runs[f"{case_name}/status"]) == "ok"
-    assert run.series["t"].size == case.n_steps + 1
+    assert run.series.n == case.n_steps + 1
     worst = 0.0
-    for key, compiled in run.series.items():
+    for key, compiled in run.series.arrays().items():
         pure = pure_runs[f"{case_name}/{key}"]
         assert pure.shape == compiled.shape, key
         np.testing.assert_array_equal(np.isnan(pure), np.isnan(compiled), err_msg=key)

@@ -15,6 +15,7 @@ from benchmarks.metrics import (
     settling_time,
 )
 from benchmarks.runner import RunResult
+from benchmarks.series import RunSeries
 
 DT = 0.01
 T_END = 20.0
@@ -31,25 +32,23 @@ def _series(n=N, mass=6.0):
     q_r[:, 0] = x[:, 0]
     qd_r = np.zeros((n, 3))
     qd_r[:, 0] = 0.1
-    return {
-        "t": t, "x": x, "x_hat": x.copy(), "mass": np.full(n, mass),
-        "mass_hat": np.full(n, mass), "u": np.zeros((n, 2)), "y": x[:, :3].copy(),
-        "q_r": q_r, "qd_r": qd_r, "qdd_r": np.zeros((n, 3)),
-    }
+    return RunSeries(t=t, x=x, x_hat=x.copy(), mass=np.full(n, mass),
+                     mass_hat=np.full(n, mass), u=np.zeros((n, 2)), y=x[:, :3].copy(),
+                     q_r=q_r, qd_r=qd_r, qdd_r=np.zeros((n, 3)))
 
 
 def _run(series, update_s=None, nan_samples=0):
-    n = len(series["t"])
+    n = series.n
     if update_s is None:
         update_s = np.full(max(n - 1, 0), 1e-6)
     return RunResult(case="synthetic", estimator="est", seed=0, mode="shadow",
-                     t_end=float(series["t"][-1]) if n else 0.0, series=series,
+                     t_end=float(series.t[-1]) if n else 0.0, series=series,
                      update_s=np.asarray(update_s, dtype=float), nan_samples=nan_samples)
 
 
 def _index(s, t):
     k = int(round(t / DT))
-    assert s["t"][k] == t  # the window boundary is a sample
+    assert s.t[k] == t  # the window boundary is a sample
     return k
 
 
@@ -93,9 +92,9 @@ def test_a_nan_estimate_is_outside_the_band():
 def test_settling_time_in_the_metrics_follows_a_mass_step():
     s = _series()
     k10 = _index(s, 10.0)
-    s["mass"][k10:] = 8.0
-    s["mass_hat"][k10:] = 8.0
-    s["mass_hat"][k10:k10 + 150] = 7.0  # lags 1.5 s behind the step
+    s.mass[k10:] = 8.0
+    s.mass_hat[k10:] = 8.0
+    s.mass_hat[k10:k10 + 150] = 7.0  # lags 1.5 s behind the step
     m = compute_metrics(_run(s))
     assert m["mass_settle_s"] == pytest.approx(11.5)
 
@@ -107,12 +106,12 @@ def test_velocity_rms_is_taken_for_t_from_one_second():
     s = _series()
     k1 = _index(s, VEL_FROM)
     assert VEL_FROM == 1.0
-    s["x_hat"][:k1, 3:] += 100.0   # the transient before 1 s does not count
-    s["x_hat"][k1, 3] += 2.0       # the sample at t = 1 s does
-    s["x_hat"][k1:, 4] -= 0.3
-    s["x_hat"][k1:, 5] += np.where(np.arange(len(s["t"]) - k1) % 2, 0.4, -0.4)
+    s.x_hat[:k1, 3:] += 100.0   # the transient before 1 s does not count
+    s.x_hat[k1, 3] += 2.0       # the sample at t = 1 s does
+    s.x_hat[k1:, 4] -= 0.3
+    s.x_hat[k1:, 5] += np.where(np.arange(len(s.t) - k1) % 2, 0.4, -0.4)
     m = compute_metrics(_run(s))
-    n_win = len(s["t"]) - k1
+    n_win = len(s.t) - k1
     assert m["vel_x_rms"] == pytest.approx(math.sqrt(4.0 / n_win), rel=1e-12)
     assert m["vel_psi_rms"] == pytest.approx(0.3, rel=1e-12)
     assert m["vel_delta_rms"] == pytest.approx(0.4, rel=1e-12)
@@ -122,10 +121,10 @@ def test_mass_rms_is_taken_for_t_from_five_seconds():
     s = _series()
     k5 = _index(s, MASS_RMS_FROM)
     assert MASS_RMS_FROM == 5.0
-    s["mass_hat"][:k5] = 5.0       # 1 kg off before 5 s: not counted
-    s["mass_hat"][k5] = 9.0        # 3 kg off at t = 5 s: counted
+    s.mass_hat[:k5] = 5.0       # 1 kg off before 5 s: not counted
+    s.mass_hat[k5] = 9.0        # 3 kg off at t = 5 s: counted
     m = compute_metrics(_run(s))
-    n_win = len(s["t"]) - k5
+    n_win = len(s.t) - k5
     assert m["mass_rms_err"] == pytest.approx(math.sqrt(9.0 / n_win), rel=1e-12)
 
 
@@ -133,9 +132,9 @@ def test_mass_std_is_taken_for_t_from_ten_seconds():
     s = _series()
     k10 = _index(s, MASS_STD_FROM)
     assert MASS_STD_FROM == 10.0
-    s["mass_hat"][:k10] = np.linspace(4.5, 12.0, k10)  # wild before 10 s: not counted
-    late = 6.0 + 0.05 * np.where(np.arange(len(s["t"]) - k10) % 2, 1.0, -1.0)
-    s["mass_hat"][k10:] = late
+    s.mass_hat[:k10] = np.linspace(4.5, 12.0, k10)  # wild before 10 s: not counted
+    late = 6.0 + 0.05 * np.where(np.arange(len(s.t) - k10) % 2, 1.0, -1.0)
+    s.mass_hat[k10:] = late
     m = compute_metrics(_run(s))
     assert m["mass_std_after10"] == pytest.approx(np.std(late), rel=1e-12)
     assert m["mass_std_after10"] == pytest.approx(0.05, rel=1e-3)
@@ -143,12 +142,12 @@ def test_mass_std_is_taken_for_t_from_ten_seconds():
 
 def test_final_mass_error_in_kg_and_percent():
     s = _series(mass=8.0)
-    s["mass_hat"][:] = 7.0
-    s["mass_hat"][-1] = 7.8
+    s.mass_hat[:] = 7.0
+    s.mass_hat[-1] = 7.8
     m = compute_metrics(_run(s))
     assert m["mass_final_err_kg"] == pytest.approx(0.2, rel=1e-12)
     assert m["mass_final_err_pct"] == pytest.approx(2.5, rel=1e-12)
-    s["mass_hat"][-1] = 8.3  # the error is an absolute value
+    s.mass_hat[-1] = 8.3  # the error is an absolute value
     m = compute_metrics(_run(s))
     assert m["mass_final_err_kg"] == pytest.approx(0.3, rel=1e-12)
     assert m["mass_final_err_pct"] == pytest.approx(3.75, rel=1e-12)
@@ -156,7 +155,7 @@ def test_final_mass_error_in_kg_and_percent():
 
 def test_nan_final_mass_estimate_gives_nan_mass_metrics():
     s = _series()
-    s["mass_hat"][-1] = np.nan
+    s.mass_hat[-1] = np.nan
     m = compute_metrics(_run(s))
     for key in ("mass_final_err_kg", "mass_final_err_pct", "mass_settle_s"):
         assert math.isnan(m[key]), key
@@ -167,13 +166,13 @@ def test_nan_final_mass_estimate_gives_nan_mass_metrics():
 
 def test_tracking_rms_and_max():
     s = _series()
-    n = len(s["t"])
-    s["x"][3, 0] += 3.0
-    s["x"][7, 0] -= 4.0            # the max is of |x - x_r|
-    s["x"][:, 1] = 0.02
-    s["x"][11, 1] = -0.05
-    s["q_r"][:, 2] = 0.5
-    s["x"][:, 2] = 0.5 + 0.01
+    n = len(s.t)
+    s.x[3, 0] += 3.0
+    s.x[7, 0] -= 4.0            # the max is of |x - x_r|
+    s.x[:, 1] = 0.02
+    s.x[11, 1] = -0.05
+    s.q_r[:, 2] = 0.5
+    s.x[:, 2] = 0.5 + 0.01
     m = compute_metrics(_run(s))
     assert m["track_x_rms"] == pytest.approx(math.sqrt(25.0 / n), rel=1e-12)
     assert m["track_x_max"] == pytest.approx(4.0, rel=1e-12)
@@ -185,10 +184,10 @@ def test_tracking_rms_and_max():
 
 def test_effort_rms_and_max():
     s = _series()
-    s["u"][:, 0] = np.where(np.arange(len(s["t"])) % 2, 3.0, -3.0)
-    s["u"][:, 1] = 1.0
-    s["u"][5, 1] = -7.0
-    n = len(s["t"])
+    s.u[:, 0] = np.where(np.arange(len(s.t)) % 2, 3.0, -3.0)
+    s.u[:, 1] = 1.0
+    s.u[5, 1] = -7.0
+    n = len(s.t)
     m = compute_metrics(_run(s))
     assert m["tau_psi_rms"] == pytest.approx(3.0, rel=1e-12)
     assert m["tau_psi_max"] == pytest.approx(3.0, rel=1e-12)
