@@ -16,9 +16,13 @@ status::
     track_x_rms = 0.064
     ...
 
-All gated metrics are errors, so lower is better: worse beyond tolerance fails, better beyond
-tolerance passes with a notice that the baseline can be tightened. Timing is reported but
-never gated (shared machines are noisy).
+The gated metrics and their default tolerances are those of the metric records
+(:data:`benchmarks.metrics.GATED`), the timing ones are reported only
+(:data:`benchmarks.metrics.TIMING_METRICS`: shared machines are noisy); the file is checked
+against :data:`BASELINE_SCHEMA`. All gated metrics are errors, so lower is better: worse
+beyond tolerance fails, better beyond tolerance passes with a notice that the baseline can be
+tightened. A metric gated since the baseline was written is compared once ``--update`` has
+added it.
 """
 
 from __future__ import annotations
@@ -30,29 +34,42 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
+import tomli_w
 
+from benchmarks.metrics import GATED, TIMING_METRICS
 from benchmarks.plan import SUITES_DIR, SuiteError, load_suite
-from benchmarks.tomlfile import read_toml
+from benchmarks.tomlfile import ArrayOf, Table, Value, load, number, one_of, string
 from plant.errors import BaselineError
 
 BASELINE = Path(__file__).with_name("baseline.toml")
-#: Gated accuracy metrics (lower is better) and their default tolerances (abs, rel).
-DEFAULT_TOLERANCE: dict[str, tuple[float, float]] = {
-    # The gate's runs are deterministic (fixed seeds): the tolerances only absorb round-off
-    # between machines, 1 % relative with absolute floors far below the metrics' sizes.
-    "track_x_rms": (1e-4, 0.01),       # m
-    "psi_max": (1e-4, 0.01),           # rad
-    "mass_final_err_pct": (0.01, 0.01),  # % of M
-    "mass_rms_err": (1e-4, 0.01),      # kg
-    "mass_std_after10": (1e-4, 0.01),  # kg
-    "mass_settle_s": (0.01, 0.01),     # s
-    "vel_x_rms": (1e-5, 0.01),         # m/s
-    "vel_psi_rms": (1e-5, 0.01),       # rad/s
-    "vel_delta_rms": (1e-5, 0.01),     # rad/s
-}
-REPORTED_ONLY = ("update_us_mean",)
+#: Gated accuracy metrics (lower is better) and their default tolerances ``(abs, rel)``: the
+#: ``gate`` of the :class:`benchmarks.metrics.Metric` records.
+DEFAULT_TOLERANCE: dict[str, tuple[float, float]] = GATED
+#: Metrics shown next to the gated ones but never judged: the timing (shared machines are
+#: noisy).
+REPORTED_ONLY: tuple[str, ...] = TIMING_METRICS
 _STATUS_RANK = {"ok": 0, "diverged": 1, "error": 2}
-_RUN_KEYS = {"case", "estimator", "mode", "status", *DEFAULT_TOLERANCE}
+#: A baseline value: any number, ``nan`` (no samples) and ``inf`` (never settled) included.
+_ANY_NUMBER = Value(lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
+                    "a number (nan and inf allowed)")
+#: The schema of a baseline file (:mod:`benchmarks.tomlfile`).
+BASELINE_SCHEMA = Table({
+    "suite": string(),
+    "tolerance": Table({m: Table({"abs": number(ge=0), "rel": number(ge=0)})
+                        for m in DEFAULT_TOLERANCE}),
+    "run": ArrayOf(Table({
+        "case": string(), "estimator": string(), "mode": string(),
+        "status": one_of(list(_STATUS_RANK)),
+        **{m: _ANY_NUMBER for m in DEFAULT_TOLERANCE},
+    }, required=("case", "estimator", "mode", "status"))),
+}, required=("suite",))
+#: The comment lines at the top of a baseline file written by ``check --update``.
+HEADER = """\
+# Regression baseline of `twsbr-bench check`: written by `twsbr-bench check --update`.
+# Lower is better for every gated metric; a change counts beyond
+# max(abs, rel * |baseline|). Timing is not gated.
+
+"""
 
 
 @dataclass(frozen=True)
@@ -76,50 +93,25 @@ def _suite_path(suite: str, base: Path) -> Path:
 
 
 def load_baseline(path: str | Path) -> Baseline:
-    """Load and validate a baseline file."""
+    """Load and validate a baseline file (:data:`BASELINE_SCHEMA`).
+
+    Tolerances not in the file are the defaults (:data:`DEFAULT_TOLERANCE`); a table that
+    gives only ``abs`` or ``rel`` keeps the default of the other.
+
+    Raises
+    ------
+    plant.errors.BaselineError
+        Naming the file, the key and the value, for a missing file, invalid TOML, an unknown
+        key (with the near miss) or a value of the wrong type.
+    """
     path = Path(path)
-    data, _ = read_toml(path, BaselineError, "baseline")
-    for key in data:
-        if key not in ("suite", "tolerance", "run"):
-            raise BaselineError(f"{path}: unknown key {key!r} (value {data[key]!r}); "
-                                "valid keys: ['run', 'suite', 'tolerance']")
-    suite = data.get("suite")
-    if not isinstance(suite, str):
-        raise BaselineError(f"{path}: key 'suite' must be a suite name or file, got {suite!r}")
+    data, _ = load(path, BASELINE_SCHEMA, BaselineError, "baseline")
     tolerance = dict(DEFAULT_TOLERANCE)
     for metric, tol in data.get("tolerance", {}).items():
-        if metric not in DEFAULT_TOLERANCE:
-            raise BaselineError(f"{path}: unknown key 'tolerance.{metric}'; gated metrics: "
-                                f"{sorted(DEFAULT_TOLERANCE)}")
-        if not isinstance(tol, dict) or set(tol) - {"abs", "rel"}:
-            raise BaselineError(f"{path}: key 'tolerance.{metric}' must be a table with abs "
-                                f"and rel, got {tol!r}")
-        pair = (tol.get("abs", tolerance[metric][0]), tol.get("rel", tolerance[metric][1]))
-        for name, v in zip(("abs", "rel"), pair, strict=True):
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or not v >= 0:
-                raise BaselineError(f"{path}: key 'tolerance.{metric}.{name}' must be a "
-                                    f"number >= 0, got {v!r}")
-        tolerance[metric] = (float(pair[0]), float(pair[1]))
-    runs = {}
-    for i, run in enumerate(data.get("run", [])):
-        where = f"run[{i}]"
-        for key, value in run.items():
-            if key not in _RUN_KEYS:
-                raise BaselineError(f"{path}: unknown key '{where}.{key}' (value {value!r}); "
-                                    f"valid keys: {sorted(_RUN_KEYS)}")
-            if key in DEFAULT_TOLERANCE and (not isinstance(value, (int, float))
-                                             or isinstance(value, bool)):
-                raise BaselineError(f"{path}: key '{where}.{key}' must be a number, "
-                                    f"got {value!r}")
-        for key in ("case", "estimator", "mode", "status"):
-            if not isinstance(run.get(key), str):
-                raise BaselineError(f"{path}: key '{where}.{key}' must be a string, "
-                                    f"got {run.get(key)!r}")
-        if run["status"] not in _STATUS_RANK:
-            raise BaselineError(f"{path}: key '{where}.status' must be one of "
-                                f"{list(_STATUS_RANK)}, got {run['status']!r}")
-        runs[(run["case"], run["estimator"], run["mode"])] = run
-    return Baseline(path, suite, tolerance, runs)
+        a, r = tolerance[metric]
+        tolerance[metric] = (float(tol.get("abs", a)), float(tol.get("rel", r)))
+    runs = {(run["case"], run["estimator"], run["mode"]): run for run in data.get("run", [])}
+    return Baseline(path, data["suite"], tolerance, runs)
 
 
 def summarise(df: pd.DataFrame) -> dict[tuple[str, str, str], dict[str, Any]]:
@@ -196,33 +188,22 @@ def compare(baseline: Baseline, current: dict[tuple[str, str, str], dict[str, An
     return pd.DataFrame(rows), notices
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    v = float(v)
-    if math.isnan(v):
-        return "nan"
-    if math.isinf(v):
-        return "inf" if v > 0 else "-inf"
-    return repr(v)
-
-
 def write_baseline(path: Path, suite: str, tolerance: dict[str, tuple[float, float]],
                    current: dict[tuple[str, str, str], dict[str, Any]]) -> None:
-    """Write a baseline file from the current results."""
-    lines = ["# Regression baseline of `twsbr-bench check`: written by `twsbr-bench check "
-             "--update`.", "# Lower is better for every gated metric; a change counts beyond",
-             "# max(abs, rel * |baseline|). Timing is not gated.", "",
-             f"suite = {_toml_value(suite)}", ""]
-    for metric, (a, r) in tolerance.items():
-        lines += [f"[tolerance.{metric}]", f"abs = {a!r}", f"rel = {r!r}", ""]
-    for (case, est, mode), entry in current.items():
-        lines += ["[[run]]", f"case = {_toml_value(case)}", f"estimator = {_toml_value(est)}",
-                  f"mode = {_toml_value(mode)}", f"status = {_toml_value(entry['status'])}"]
-        lines += [f"{m} = {_toml_value(entry[m])}" for m in DEFAULT_TOLERANCE]
-        lines.append("")
+    """Write a baseline file from the current results (:data:`HEADER`, then TOML by tomli-w).
+
+    Every gated metric of each run is written, ``nan`` and ``inf`` as TOML's ``nan`` and
+    ``inf``; the file is written to a temporary name and renamed.
+    """
+    data = {
+        "suite": suite,
+        "tolerance": {m: {"abs": float(a), "rel": float(r)} for m, (a, r) in tolerance.items()},
+        "run": [{"case": case, "estimator": est, "mode": mode, "status": entry["status"],
+                 **{m: float(entry[m]) for m in DEFAULT_TOLERANCE}}
+                for (case, est, mode), entry in current.items()],
+    }
     tmp = path.with_suffix(".tmp")
-    tmp.write_text("\n".join(lines), encoding="utf-8")
+    tmp.write_text(HEADER + tomli_w.dumps(data), encoding="utf-8")
     tmp.replace(path)
 
 

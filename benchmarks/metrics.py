@@ -31,7 +31,8 @@ class Metric:
     doc : str
         One line: what it measures.
     gate : tuple of (float, float), optional
-        Default ``(abs, rel)`` tolerance of the regression gate; ``None``: not gated.
+        Default ``(abs, rel)`` tolerance of the regression gate; ``None``: not gated. Only
+        metrics with direction ``"lower"`` can be gated.
     timing : bool
         It measures time on this machine: reported, never gated, and the only kind of column
         that differs between two runs of the same command.
@@ -49,9 +50,9 @@ class Metric:
     def __post_init__(self) -> None:
         if self.direction not in ("lower", "higher", "none"):
             raise ValueError(f"metric {self.name}: direction must be lower, higher or none")
-        if self.gate is not None and (self.timing or self.direction == "none"):
-            raise ValueError(f"metric {self.name}: only accuracy metrics with a direction "
-                             "can be gated")
+        if self.gate is not None and (self.timing or self.direction != "lower"):
+            raise ValueError(f"metric {self.name}: only accuracy metrics where lower is "
+                             "better can be gated (the gate judges a rise as worse)")
 
 
 #: Velocity errors are taken for t >= VEL_FROM (s), the mass RMS for t >= MASS_RMS_FROM, the

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from benchmarks.cli import main
-from benchmarks.gate import DEFAULT_TOLERANCE, compare, load_baseline, verdict
+from benchmarks.gate import DEFAULT_TOLERANCE, REPORTED_ONLY, compare, load_baseline, verdict
 
 CASE = """
 horizon = 3.0
@@ -122,6 +122,52 @@ def test_status_regression_fails(tmp_path):
     base = load_baseline(path)
     now = {("c", "e", "closed"): {"status": "diverged", "track_x_rms": 0.05,
                                   **{m: math.nan for m in DEFAULT_TOLERANCE if m != "track_x_rms"},
-                                  "update_us_mean": 3.0}}
+                                  **{m: 3.0 for m in REPORTED_ONLY}}}
     table, _ = compare(base, now)
     assert table.set_index("metric").loc["status", "verdict"] == "worse"
+
+
+def test_gate_metrics_come_from_the_metric_records():
+    from benchmarks.metrics import GATED, METRIC_BY_NAME, TIMING_METRICS
+
+    assert DEFAULT_TOLERANCE == GATED and "mass_end_err_pct" in DEFAULT_TOLERANCE
+    assert all(METRIC_BY_NAME[m].direction == "lower" for m in DEFAULT_TOLERANCE)
+    assert REPORTED_ONLY == TIMING_METRICS
+    assert {"update_us_mean", "update_us_median"} <= set(REPORTED_ONLY)
+
+
+def test_written_baseline_keeps_nan_and_inf_and_its_header(tmp_path):
+    from benchmarks.gate import HEADER, write_baseline
+
+    entry = {"status": "diverged", **{m: 0.5 for m in DEFAULT_TOLERANCE},
+             "mass_settle_s": math.inf, "mass_rms_err": math.nan}
+    path = tmp_path / "b.toml"
+    write_baseline(path, "gate", dict(DEFAULT_TOLERANCE), {("c", "e", "closed"): entry})
+    text = path.read_text()
+    assert text.startswith(HEADER) and "[[run]]" in text
+    assert "mass_settle_s = inf" in text and "mass_rms_err = nan" in text
+    run = load_baseline(path).runs[("c", "e", "closed")]
+    assert run["status"] == "diverged" and run["mass_settle_s"] == math.inf
+    assert math.isnan(run["mass_rms_err"]) and run["psi_max"] == 0.5
+
+
+def test_a_baseline_error_names_file_key_value_and_the_near_miss(tmp_path):
+    from plant.errors import BaselineError
+
+    path = tmp_path / "b.toml"
+    path.write_text('suite = "gate"\n[tolerance.psi_max]\nabs = -1.0\n')
+    with pytest.raises(BaselineError) as info:
+        load_baseline(path)
+    assert (info.value.file, info.value.key, info.value.value) == (
+        str(path), "tolerance.psi_max.abs", -1.0)
+    path.write_text('suite = "gate"\n[[run]]\ncase = "c"\nestimator = "e"\nmode = "closed"\n'
+                    'status = "ok"\npsi_mx = 0.1\n')
+    with pytest.raises(BaselineError, match=r"b\.toml.*'run\[0\]\.psi_mx'.*did you mean "
+                                            r"'run\[0\]\.psi_max'"):
+        load_baseline(path)
+
+
+def test_tolerance_given_in_part_keeps_the_default_of_the_other(tmp_path):
+    path = tmp_path / "b.toml"
+    path.write_text('suite = "gate"\n[tolerance.psi_max]\nabs = 0.5\n')
+    assert load_baseline(path).tolerance["psi_max"] == (0.5, DEFAULT_TOLERANCE["psi_max"][1])
