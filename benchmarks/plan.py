@@ -33,7 +33,18 @@ import estimators
 from benchmarks.cases import get_case
 from benchmarks.controller import GAINS
 from benchmarks.runner import MODES, EstimatorSpec
-from benchmarks.tomlfile import read_toml
+from benchmarks.tomlfile import (
+    Table,
+    Value,
+    bad_value,
+    integer,
+    list_of,
+    load,
+    number,
+    one_of,
+    string,
+    validate,
+)
 from plant.errors import CaseError, SuiteError
 
 SUITES_DIR = Path(__file__).with_name("suites")
@@ -148,23 +159,31 @@ def _jobs(cases: list[str], modes: list[str], specs: list[EstimatorSpec],
 
 
 CONTROLLER_OPTIONS = ("lam", "torque_limit", "mass_grid")
+#: Schema of the controller options of a suite (:class:`TrackingController` keywords).
+CONTROLLER_OPTIONS_SCHEMA = Table({k: number(gt=0) for k in CONTROLLER_OPTIONS})
 
 
 def check_controller_options(options: Any, where: str) -> dict[str, float]:
-    """Validate controller options: known keys, numbers > 0; errors name ``where`` and key."""
-    if not isinstance(options, dict):
-        raise SuiteError(f"{where} must be a table of {list(CONTROLLER_OPTIONS)}, "
-                         f"got {options!r}")
-    out = {}
-    for key, value in options.items():
-        if key not in CONTROLLER_OPTIONS:
-            raise SuiteError(f"{where}: unknown key {key!r} (value {value!r}); "
-                             f"valid keys: {list(CONTROLLER_OPTIONS)}")
-        if (not isinstance(value, (int, float)) or isinstance(value, bool)
-                or not value > 0 or value == float("inf")):
-            raise SuiteError(f"{where}: key {key!r} must be a finite number > 0, got {value!r}")
-        out[key] = float(value)
-    return out
+    """Validate controller options against :data:`CONTROLLER_OPTIONS_SCHEMA`.
+
+    Parameters
+    ----------
+    options : object
+        The options (a table of finite numbers > 0).
+    where : str
+        What they come from, named in the error (a file, or ``"controller options"``).
+
+    Returns
+    -------
+    dict of str to float
+
+    Raises
+    ------
+    plant.errors.SuiteError
+        Naming ``where``, the key and the value.
+    """
+    validate(options, CONTROLLER_OPTIONS_SCHEMA, file=where, error=SuiteError)
+    return {k: float(v) for k, v in options.items()}
 
 
 def plan_from_flags(cases: list[str], names: list[str], options: list[str], seeds: int,
@@ -193,82 +212,69 @@ def plan_from_flags(cases: list[str], names: list[str], options: list[str], seed
     return Plan(jobs, root_seed, gains, ctrl, estimator_specs={s.label: s for s in specs})
 
 
-_SUITE_KEYS = {"description", "root_seed", "modes", "controller_gains", "controller_options",
-               "cases", "seeds", "estimators"}
-_SPEC_KEYS = {"name", "options", "cases"}
+#: Anything: estimator options are checked by the estimator itself.
+_ANY = Value(lambda v: True, "anything")
+#: The schema of a suite file (:mod:`benchmarks.tomlfile`).
+SUITE_SCHEMA = Table({
+    "description": string(),
+    "root_seed": integer(ge=0),
+    "modes": list_of(one_of(MODES), non_empty=True),
+    "controller_gains": one_of(GAINS),
+    "controller_options": CONTROLLER_OPTIONS_SCHEMA,
+    "cases": list_of(string(), non_empty=True),
+    "seeds": Table({"stochastic": integer(ge=1), "deterministic": integer(ge=1)}),
+    "estimators": Table(other=Table({
+        "name": string(),
+        "options": Table(other=_ANY),
+        "cases": list_of(string()),
+    })),
+}, required=("cases", "estimators"))
 
 
 def load_suite(path: str | Path) -> Plan:
-    """Load and validate a suite file into a :class:`Plan`."""
+    """Load a suite file, validated by :data:`SUITE_SCHEMA`, into a :class:`Plan`.
+
+    ``path`` is a file or the name of a built-in suite (``"paper"``, ``"gate"``).
+
+    Raises
+    ------
+    plant.errors.SuiteError
+        Naming the file, the key and the value: an unknown key (with the near miss), a value
+        of the wrong type, an unknown case or estimator, bad estimator options, or an
+        estimator's ``cases`` outside the suite's.
+    """
     path = Path(path)
     if not path.exists() and (SUITES_DIR / f"{path}.toml").exists():
         path = SUITES_DIR / f"{path}.toml"
-    data, raw = read_toml(path, SuiteError, "suite")
-
-    def fail(key: str, value: Any, expected: str) -> SuiteError:
-        return SuiteError(f"{path}: key {key!r} must be {expected}, got {value!r}")
-
-    for key, value in data.items():
-        if key not in _SUITE_KEYS:
-            raise SuiteError(f"{path}: unknown key {key!r} (value {value!r}); "
-                             f"valid keys: {sorted(_SUITE_KEYS)}")
-    root_seed = data.get("root_seed", 0)
-    if not isinstance(root_seed, int) or isinstance(root_seed, bool) or root_seed < 0:
-        raise fail("root_seed", root_seed, "an integer >= 0")
-    modes = data.get("modes", ["closed"])
-    if not isinstance(modes, list) or not modes or any(m not in MODES for m in modes):
-        raise fail("modes", modes, f"a non-empty list of {list(MODES)}")
-    gains = data.get("controller_gains", "lqr")
-    if gains not in GAINS:
-        raise fail("controller_gains", gains, f"one of {list(GAINS)}")
-    ctrl = check_controller_options(data.get("controller_options", {}),
-                                    f"{path}: key 'controller_options'")
-    cases = data.get("cases")
-    if not isinstance(cases, list) or not cases or not all(isinstance(c, str) for c in cases):
-        raise fail("cases", cases, "a non-empty list of case names or files")
+    data, raw = load(path, SUITE_SCHEMA, SuiteError, "suite")
+    file = str(path)
     try:
-        cases = unique_cases(cases, f"{path}: key 'cases'")
+        cases = unique_cases(data["cases"], f"{path}: key 'cases'")
     except CaseError as exc:
-        raise SuiteError(f"{path}: key 'cases': {exc}") from None
-    seeds = data.get("seeds", {})
-    if not isinstance(seeds, dict):
-        raise fail("seeds", seeds, "a table")
-    counts = {}
-    for key, value in seeds.items():
-        if key not in ("stochastic", "deterministic"):
-            raise SuiteError(f"{path}: unknown key 'seeds.{key}' (value {value!r}); "
-                             "valid keys: ['seeds.deterministic', 'seeds.stochastic']")
-        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-            raise fail(f"seeds.{key}", value, "an integer >= 1")
-        counts[key] = value
-    table = data.get("estimators")
-    if not isinstance(table, dict) or not table:
-        raise fail("estimators", table, "a table of estimator rows")
+        raise SuiteError(f"{path}: key 'cases': {exc}", file=file, key="cases",
+                         value=data["cases"]) from None
+    table = data["estimators"]
+    if not table:
+        raise bad_value(file, "estimators", table, "a table of estimator rows", SuiteError)
     specs, only = [], {}
     for label, entry in table.items():
         where = f"estimators.{label}"
-        if not isinstance(entry, dict):
-            raise fail(where, entry, "a table")
-        for key in entry:
-            if key not in _SPEC_KEYS:
-                raise SuiteError(f"{path}: unknown key '{where}.{key}' (value {entry[key]!r}); "
-                                 f"valid keys: {sorted(_SPEC_KEYS)}")
-        name = entry.get("name", label)
-        options = entry.get("options", {})
-        if not isinstance(options, dict):
-            raise fail(f"{where}.options", options, "a table")
-        spec = EstimatorSpec(label, name, options)
+        spec = EstimatorSpec(label, entry.get("name", label), entry.get("options", {}))
         try:
             spec.build(estimators.EstimatorSetup())
         except ValueError as exc:
-            raise SuiteError(f"{path}: key {where!r}: {exc}") from None
+            raise SuiteError(f"{path}: key {where!r}: {exc}", file=file, key=where,
+                             value=entry) from None
         sub = entry.get("cases")
-        if sub is not None and (not isinstance(sub, list) or any(c not in cases for c in sub)):
-            raise fail(f"{where}.cases", sub, f"a list of cases of this suite {cases}")
+        if sub is not None and any(c not in cases for c in sub):
+            raise bad_value(file, f"{where}.cases", sub, f"a list of cases of this suite {cases}",
+                            SuiteError)
         specs.append(spec)
         only[label] = sub
-    seed_lists = {c: _seeds_for(c, counts.get("stochastic", 1), counts.get("deterministic", 1))
+    seeds = data.get("seeds", {})
+    seed_lists = {c: _seeds_for(c, seeds.get("stochastic", 1), seeds.get("deterministic", 1))
                   for c in cases}
-    jobs = _jobs(cases, modes, specs, only, seed_lists)
-    return Plan(jobs, root_seed, gains, ctrl, str(path), hashlib.sha256(raw).hexdigest(),
-                {s.label: s for s in specs})
+    jobs = _jobs(cases, data.get("modes", ["closed"]), specs, only, seed_lists)
+    ctrl = {k: float(v) for k, v in data.get("controller_options", {}).items()}
+    return Plan(jobs, data.get("root_seed", 0), data.get("controller_gains", "lqr"), ctrl,
+                file, hashlib.sha256(raw).hexdigest(), {s.label: s for s in specs})

@@ -90,3 +90,27 @@ def test_controller_options_in_a_suite(tmp_path):
                                  "{ lamda = 8.0 }"))
     with pytest.raises(SuiteError, match=r"iso.toml.*controller_options.*lamda"):
         load_suite(path)
+
+
+@pytest.mark.parametrize(
+    ("edit", "key", "meant"),
+    [
+        (("root_seed = 3", "root_sed = 3"), "root_sed", "root_seed"),
+        (("stochastic = 4", "stochastc = 4"), "seeds.stochastc", "seeds.stochastic"),
+        (("options = { theta", "optons = { theta"), "estimators.ahgo_theta20.optons",
+         "estimators.ahgo_theta20.options"),
+    ],
+)
+def test_a_near_miss_says_which_key_was_meant(tmp_path, edit, key, meant):
+    path = tmp_path / "typo.toml"
+    path.write_text(BASE.replace(*edit))
+    with pytest.raises(SuiteError, match=rf"did you mean '{meant}'") as info:
+        load_suite(path)
+    assert (info.value.file, info.value.key) == (str(path), key)
+
+
+def test_an_empty_estimator_table_is_refused(tmp_path):
+    path = tmp_path / "empty.toml"
+    path.write_text('cases = ["nominal"]\n[estimators]\n')
+    with pytest.raises(SuiteError, match=r"empty.toml: key 'estimators' must be a table of"):
+        load_suite(path)
