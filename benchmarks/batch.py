@@ -2,13 +2,14 @@
 
 ``DIR/results.csv`` gets one row per (case, estimator, mode, seed), appended as soon as its
 run finishes, so a killed batch loses only the runs in flight; running again with the same
-``DIR`` skips the rows already there. Each row carries a ``config`` fingerprint (the case,
-the estimator and its options, the mode, seeds, controller and a hash of the suite's source
-code): a row of the plan made with other settings or other code is never taken as done, the
-batch stops with an error instead (``fresh=True`` starts over). A row cut off by a kill is
-dropped and run again. At the end the file is rewritten in plan order, so the same plan gives
-the same file whatever ``jobs`` was. ``DIR/series/`` holds each run's time
-series (decimated) for the report; ``DIR/manifest.json`` what was run, with which versions.
+``DIR`` skips the rows already there. Each row carries its controller's settings
+(``controller``) and a ``config`` fingerprint (the case, the estimator and its options, the
+mode, seeds, every controller setting and a hash of the suite's source code): a row of the
+plan made with other settings or other code is never taken as done, the batch stops with an
+error instead (``fresh=True`` starts over). A row cut off by a kill is dropped and run again.
+At the end the file is rewritten in plan order, so the same plan gives the same file whatever
+``jobs`` was. ``DIR/series/`` holds each run's time series (decimated) for the report;
+``DIR/manifest.json`` what was run, with which versions.
 """
 
 from __future__ import annotations
@@ -62,14 +63,23 @@ def code_hash() -> str:
 
 
 def row_config(plan: Plan, job: Job, spec: EstimatorSpec, code: str) -> str:
-    """Fingerprint of everything that decides one row's numbers (16 hex digits)."""
+    """Fingerprint of everything that decides one row's numbers (16 hex digits).
+
+    The case, the estimator and its options, the mode, the seeds, every setting of the
+    job's controller and the hash of the code.
+    """
     blob = json.dumps({
         "case": get_case(job.case_ref).to_dict(), "estimator": spec.name,
         "options": dict(spec.options), "mode": job.mode, "seed": job.seed,
-        "root_seed": plan.root_seed, "gains": plan.gains,
-        "controller_options": plan.controller_options, "code": code,
+        "root_seed": plan.root_seed, "controller": job.controller.to_dict(), "code": code,
     }, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def _settings(job: Job, spec: EstimatorSpec) -> dict[str, str]:
+    """The ``options`` and ``controller`` columns of a row (JSON text, sorted keys)."""
+    return {"options": json.dumps({"name": spec.name, **dict(spec.options)}, sort_keys=True),
+            "controller": job.controller.to_json()}
 
 
 def _rows(job: Job, results: list[RunResult]) -> list[dict[str, Any]]:
@@ -79,25 +89,41 @@ def _rows(job: Job, results: list[RunResult]) -> list[dict[str, Any]]:
                                "seed": job.seed, "status": res.status, "message": res.message,
                                "t_end": res.t_end}
         row.update(compute_metrics(res))
-        row["options"] = json.dumps({"name": spec.name, **dict(spec.options)}, sort_keys=True)
+        row.update(_settings(job, spec))
         rows.append(row)
     return rows
 
 
-def run_job(job: Job, root_seed: int, gains: str, out: str | None,
-            series_every: int = 10,
-            controller_options: dict[str, float] | None = None) -> list[dict[str, Any]]:
-    """Run one job and return its rows; any failure becomes status ``error`` rows."""
+def run_job(job: Job, root_seed: int, out: str | None,
+            series_every: int = 10) -> list[dict[str, Any]]:
+    """Run one job with its controller and return its rows (``config`` aside).
+
+    Parameters
+    ----------
+    job : Job
+        The pass to run.
+    root_seed : int
+        The plan's root seed (§6).
+    out : str, optional
+        Results folder whose ``series/`` gets each run's series; ``None``: none saved.
+    series_every : int
+        Save every ``series_every``-th sample (0: no series).
+
+    Returns
+    -------
+    list of dict
+        One row per estimator of the job; any failure becomes status ``error`` rows.
+    """
     try:
         case = get_case(job.case_ref)
-        results = simulate(case, list(job.specs), seed=job.seed, mode=job.mode, gains=gains,
-                           root_seed=root_seed, controller_options=controller_options)
+        results = simulate(case, list(job.specs), seed=job.seed, mode=job.mode,
+                           gains=job.controller.gains, root_seed=root_seed,
+                           controller_options=job.controller.options)
     except Exception as exc:  # noqa: BLE001 - recorded in the rows, never aborts the batch
         msg = f"{type(exc).__name__}: {exc} | {traceback.format_exc(limit=1).splitlines()[-1]}"
         return [{"case": job.case, "estimator": s.label, "mode": job.mode, "seed": job.seed,
                  "status": "error", "message": msg, "t_end": float("nan"),
-                 **{m: float("nan") for m in METRICS},
-                 "options": json.dumps({"name": s.name, **dict(s.options)}, sort_keys=True)}
+                 **{m: float("nan") for m in METRICS}, **_settings(job, s)}
                 for s in job.specs]
     if out is not None and series_every > 0:
         for res in results:
@@ -161,6 +187,7 @@ def _versions() -> dict[str, str]:
 
 def _write_manifest(out: Path, plan: Plan, started: str, ended: str | None, jobs: int) -> None:
     path = out / "manifest.json"
+    controllers = {s.label: j.controller for j in plan.jobs for s in j.specs}
     previous = json.loads(path.read_text()) if path.exists() else {}
     manifest = {
         "suite_file": plan.suite_file or None,
@@ -168,8 +195,9 @@ def _write_manifest(out: Path, plan: Plan, started: str, ended: str | None, jobs
         "root_seed": plan.root_seed,
         "controller_gains": plan.gains,
         "controller_options": plan.controller_options,
-        "estimators": {k: {"name": s.name, "options": dict(s.options)}
-                       for k, s in plan.estimator_specs.items()},
+        "estimators": {k: {"name": s.name, "options": dict(s.options),
+                           "controller": controllers[k].to_dict()}
+                       for k, s in plan.estimator_specs.items() if k in controllers},
         "cases": {c: get_case(c).to_dict() for c in dict.fromkeys(j.case_ref for j in plan.jobs)},
         "rows_planned": plan.n_rows,
         "versions": _versions(),
@@ -244,12 +272,11 @@ def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: 
 
         if jobs == 1 or len(todo) <= 1:
             for job in todo:
-                emit(run_job(job, plan.root_seed, plan.gains, str(out), series_every,
-                             plan.controller_options))
+                emit(run_job(job, plan.root_seed, str(out), series_every))
         else:
             with ProcessPoolExecutor(max_workers=jobs) as pool:
-                futures = [pool.submit(run_job, job, plan.root_seed, plan.gains, str(out),
-                                       series_every, plan.controller_options) for job in todo]
+                futures = [pool.submit(run_job, job, plan.root_seed, str(out), series_every)
+                           for job in todo]
                 for fut in as_completed(futures):
                     emit(fut.result())
     if bar is not None:

@@ -113,6 +113,10 @@ METRIC_LIST: tuple[Metric, ...] = (
     Metric("nees_mean", "-", "mean NEES", "none", _WHOLE,
            "mean normalised estimation error squared of [X; M] (7 dof), estimators with a "
            "covariance"),
+    Metric("ctrl_pole_max_re", "1/s", "controller pole max Re", "none", "upright rest",
+           "largest real part of the eigenvalues of the closed loop linearised at upright "
+           "rest with the exact state and the case's initial true mass, reference at rest "
+           "(> 0: the controller does not stabilise the robot)"),
 )
 #: The metrics by name, in column order.
 METRIC_BY_NAME: dict[str, Metric] = {m.name: m for m in METRIC_LIST}
@@ -234,6 +238,7 @@ def compute_metrics(run: RunResult) -> dict[str, float]:
         "tau_delta_rms": _rms(u[:, 1]),
         "tau_delta_max": _max_abs(u[:, 1]),
         "nan_samples": float(run.nan_samples),
+        "ctrl_pole_max_re": float(run.ctrl_pole_max_re),
     }
     if len(t) and np.isfinite(m_hat[-1]):
         err = abs(m_hat[-1] - m[-1])

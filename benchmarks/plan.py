@@ -15,11 +15,19 @@ A suite file (TOML) is data; users add their own::
     name = "ahgo"
     options = { theta = 20.0 }
     cases = ["disturbance_noise"]                # optional: only these cases
+    [estimators.oracle_isotropic_l2]
+    name = "oracle"
+    cases = ["nominal"]
+    modes = ["closed"]                           # optional: only these of the suite's modes
+    controller = { gains = "isotropic", lam = 2.0 }  # optional: this row's controller
 
 Seeds (§6): one root seed per suite; the noise stream of (case, seed) is
 ``SeedSequence([root_seed, crc32(case), seed])``, shared by every estimator.
-``controller_options`` (a table, e.g. ``{ lam = 5.0 }`` for the isotropic gains) go to
-:class:`benchmarks.controller.TrackingController`.
+The controller (§4) of a row is a :class:`benchmarks.runner.ControllerSpec`: the entry's
+``controller`` table (``gains``, ``lam``, ``torque_limit``, ``mass_grid``) over the suite's
+``controller_gains`` and ``controller_options`` (e.g. ``{ lam = 5.0 }``), over the defaults
+of :class:`benchmarks.controller.TrackingController`. A shadow pass runs the rows of one
+controller together: that controller drives the plant on the oracle.
 """
 
 from __future__ import annotations
@@ -32,7 +40,7 @@ from typing import Any
 import estimators
 from benchmarks.cases import get_case
 from benchmarks.controller import GAINS
-from benchmarks.runner import MODES, EstimatorSpec
+from benchmarks.runner import CONTROLLER_OPTIONS, MODES, ControllerSpec, EstimatorSpec
 from benchmarks.tomlfile import (
     Table,
     Value,
@@ -52,13 +60,30 @@ SUITES_DIR = Path(__file__).with_name("suites")
 
 @dataclass(frozen=True)
 class Job:
-    """One pass of the runner: a case and seed, in one mode, for one or more estimators."""
+    """One pass of the runner: a case and seed, in one mode, for one or more estimators.
+
+    Attributes
+    ----------
+    case : str
+        Case name.
+    mode : {"closed", "shadow"}
+        Mode of the pass (§6).
+    seed : int
+        Seed of the noise stream.
+    specs : tuple of EstimatorSpec
+        The estimator rows of the pass (one in closed mode).
+    source : str
+        Built-in name or file of the case; ``""``: ``case``.
+    controller : ControllerSpec
+        The controller of the pass and of every row it writes.
+    """
 
     case: str
     mode: str
     seed: int
     specs: tuple[EstimatorSpec, ...]
-    source: str = ""  # built-in name or file of the case; defaults to ``case``
+    source: str = ""
+    controller: ControllerSpec = field(default_factory=ControllerSpec)
 
     @property
     def case_ref(self) -> str:
@@ -72,7 +97,11 @@ class Job:
 
 @dataclass
 class Plan:
-    """Everything a batch runs, in a deterministic order."""
+    """Everything a batch runs, in a deterministic order.
+
+    ``gains`` and ``controller_options`` are the suite-level controller settings (for the
+    manifest); the controller of each row is that of its job.
+    """
 
     jobs: list[Job]
     root_seed: int = 0
@@ -142,25 +171,35 @@ def unique_cases(refs: list[str], where: str = "--case") -> list[str]:
 
 
 def _jobs(cases: list[str], modes: list[str], specs: list[EstimatorSpec],
-          only: dict[str, list[str] | None], seeds: dict[str, list[int]]) -> list[Job]:
+          only: dict[str, list[str] | None], seeds: dict[str, list[int]],
+          controllers: dict[str, ControllerSpec],
+          modes_of: dict[str, list[str] | None]) -> list[Job]:
+    """Jobs in plan order: case, mode, seed, then the rows.
+
+    Closed mode: one job per row. Shadow mode: one job per controller, with every row of that
+    controller (the controller drives the plant, so rows of two controllers are two passes).
+    """
     jobs = []
     for ref in cases:
         case = get_case(ref).name
-        chosen = tuple(s for s in specs if only.get(s.label) is None or ref in only[s.label])
-        if not chosen:
-            continue
+        chosen = [s for s in specs if only.get(s.label) is None or ref in only[s.label]]
         for mode in modes:
+            here = [s for s in chosen if mode in (modes_of.get(s.label) or modes)]
             for seed in seeds[ref]:
-                if mode == "shadow":
-                    jobs.append(Job(case, mode, seed, chosen, ref))
-                else:
-                    jobs.extend(Job(case, mode, seed, (s,), ref) for s in chosen)
+                if mode == "closed":
+                    jobs.extend(Job(case, mode, seed, (s,), ref, controllers[s.label])
+                                for s in here)
+                    continue
+                for ctrl in dict.fromkeys(controllers[s.label] for s in here):
+                    group = tuple(s for s in here if controllers[s.label] == ctrl)
+                    jobs.append(Job(case, mode, seed, group, ref, ctrl))
     return jobs
 
 
-CONTROLLER_OPTIONS = ("lam", "torque_limit", "mass_grid")
 #: Schema of the controller options of a suite (:class:`TrackingController` keywords).
 CONTROLLER_OPTIONS_SCHEMA = Table({k: number(gt=0) for k in CONTROLLER_OPTIONS})
+#: Schema of an estimator entry's ``controller`` table: the gains and the options.
+CONTROLLER_SCHEMA = Table({"gains": one_of(GAINS), **CONTROLLER_OPTIONS_SCHEMA.keys})
 
 
 def check_controller_options(options: Any, where: str) -> dict[str, float]:
@@ -207,8 +246,10 @@ def plan_from_flags(cases: list[str], names: list[str], options: list[str], seed
     specs = [EstimatorSpec(lab, lab, per[lab]) for lab in labels]
     for spec in specs:  # options are checked now, not in a worker halfway through
         spec.build(estimators.EstimatorSetup())
-    jobs = _jobs(cases, modes, specs, {}, {c: list(range(seeds)) for c in cases})
     ctrl = check_controller_options(controller_options or {}, "controller options")
+    controllers = {s.label: ControllerSpec(gains, **ctrl) for s in specs}
+    jobs = _jobs(cases, modes, specs, {}, {c: list(range(seeds)) for c in cases}, controllers,
+                 {})
     return Plan(jobs, root_seed, gains, ctrl, estimator_specs={s.label: s for s in specs})
 
 
@@ -227,6 +268,8 @@ SUITE_SCHEMA = Table({
         "name": string(),
         "options": Table(other=_ANY),
         "cases": list_of(string()),
+        "modes": list_of(one_of(MODES), non_empty=True),
+        "controller": CONTROLLER_SCHEMA,
     })),
 }, required=("cases", "estimators"))
 
@@ -241,7 +284,7 @@ def load_suite(path: str | Path) -> Plan:
     plant.errors.SuiteError
         Naming the file, the key and the value: an unknown key (with the near miss), a value
         of the wrong type, an unknown case or estimator, bad estimator options, or an
-        estimator's ``cases`` outside the suite's.
+        estimator's ``cases`` or ``modes`` outside the suite's.
     """
     path = Path(path)
     if not path.exists() and (SUITES_DIR / f"{path}.toml").exists():
@@ -253,10 +296,13 @@ def load_suite(path: str | Path) -> Plan:
     except CaseError as exc:
         raise SuiteError(f"{path}: key 'cases': {exc}", file=file, key="cases",
                          value=data["cases"]) from None
+    modes = data.get("modes", ["closed"])
+    gains = data.get("controller_gains", "lqr")
+    ctrl = {k: float(v) for k, v in data.get("controller_options", {}).items()}
     table = data["estimators"]
     if not table:
         raise bad_value(file, "estimators", table, "a table of estimator rows", SuiteError)
-    specs, only = [], {}
+    specs, only, modes_of, controllers = [], {}, {}, {}
     for label, entry in table.items():
         where = f"estimators.{label}"
         spec = EstimatorSpec(label, entry.get("name", label), entry.get("options", {}))
@@ -269,12 +315,18 @@ def load_suite(path: str | Path) -> Plan:
         if sub is not None and any(c not in cases for c in sub):
             raise bad_value(file, f"{where}.cases", sub, f"a list of cases of this suite {cases}",
                             SuiteError)
+        sub_modes = entry.get("modes")
+        if sub_modes is not None and any(m not in modes for m in sub_modes):
+            raise bad_value(file, f"{where}.modes", sub_modes,
+                            f"a list of modes of this suite {modes}", SuiteError)
         specs.append(spec)
         only[label] = sub
+        modes_of[label] = sub_modes
+        controllers[label] = ControllerSpec(**{"gains": gains, **ctrl,
+                                               **entry.get("controller", {})})
     seeds = data.get("seeds", {})
     seed_lists = {c: _seeds_for(c, seeds.get("stochastic", 1), seeds.get("deterministic", 1))
                   for c in cases}
-    jobs = _jobs(cases, data.get("modes", ["closed"]), specs, only, seed_lists)
-    ctrl = {k: float(v) for k, v in data.get("controller_options", {}).items()}
-    return Plan(jobs, data.get("root_seed", 0), data.get("controller_gains", "lqr"), ctrl,
-                file, hashlib.sha256(raw).hexdigest(), {s.label: s for s in specs})
+    jobs = _jobs(cases, modes, specs, only, seed_lists, controllers, modes_of)
+    return Plan(jobs, data.get("root_seed", 0), gains, ctrl, file,
+                hashlib.sha256(raw).hexdigest(), {s.label: s for s in specs})

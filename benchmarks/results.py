@@ -25,8 +25,9 @@ from plant.errors import ResultsError
 #: The columns that identify a row.
 KEY = ["case", "estimator", "mode", "seed"]
 #: Every column of ``results.csv``, in order: the key, the status, the §8 metrics, the
-#: estimator's options and the row's fingerprint.
-COLUMNS = [*KEY, "status", "message", "t_end", *METRICS, "options", "config"]
+#: estimator's options, the controller's settings (JSON of
+#: :meth:`benchmarks.runner.ControllerSpec.to_dict`) and the row's fingerprint.
+COLUMNS = [*KEY, "status", "message", "t_end", *METRICS, "options", "controller", "config"]
 #: Metrics that measure time on this machine: the only columns that differ between two runs.
 TIMING_COLUMNS = TIMING_METRICS
 
@@ -48,7 +49,8 @@ def read_results(path: Path) -> pd.DataFrame:
     try:
         df = pd.read_csv(path, keep_default_na=False, na_values=["nan", "NaN", ""],
                          dtype={"case": str, "estimator": str, "mode": str, "status": str,
-                                "message": str, "options": str, "config": str})
+                                "message": str, "options": str, "controller": str,
+                                "config": str})
     except (pd.errors.ParserError, UnicodeDecodeError) as exc:
         raise ResultsError(f"{path}: not a readable results.csv: {exc}",
                            file=str(path)) from None

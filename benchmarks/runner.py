@@ -4,16 +4,21 @@ One pass simulates one (case, seed). In ``closed`` mode one estimator feeds the 
 in ``shadow`` mode the controller runs on the oracle and every estimator observes the very same
 measurement and input stream (§6). A diverging run (|psi| > 1 rad or a non-finite value) ends
 with status ``diverged`` and its time; an exception inside an estimator ends that estimator's
-run with status ``error`` and the message. Neither aborts a batch.
+run with status ``error`` and the message. Neither aborts a batch. The controller of a run is
+described by a :class:`ControllerSpec`; each run also records ``ctrl_pole_max_re`` of its
+controller (:mod:`benchmarks.stability`), computed once per (robot, mass, settings).
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
+import json
 import time
 import traceback
 import zlib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
 import numpy as np
@@ -22,8 +27,10 @@ import estimators
 from benchmarks.cases import Case
 from benchmarks.controller import TrackingController
 from benchmarks.series import RunSeries
+from benchmarks.stability import closed_loop_eigenvalues
 from estimators.base import Estimate, Estimator, EstimatorSetup
 from estimators.oracle import Oracle
+from plant import RobotParams
 
 Mode = Literal["closed", "shadow"]
 MODES: tuple[str, ...] = ("closed", "shadow")
@@ -47,6 +54,70 @@ class EstimatorSpec:
             raise ValueError(f"estimator {self.label!r}: {exc}") from None
 
 
+#: Defaults of :class:`TrackingController`, read from its signature so they live in one place.
+_CONTROLLER_DEFAULTS = {name: par.default for name, par in
+                        inspect.signature(TrackingController).parameters.items()
+                        if par.default is not inspect.Parameter.empty}
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """The controller of a benchmark row (§4): the gains and every option, defaults filled in.
+
+    Attributes
+    ----------
+    gains : {"lqr", "isotropic"}
+        Gain design of :class:`~benchmarks.controller.TrackingController`.
+    lam : float
+        λ of the isotropic gains (1/s).
+    torque_limit : float
+        Saturation of the torques (N m).
+    mass_grid : float
+        Grid step of the LQR gain cache (kg).
+    """
+
+    gains: str = _CONTROLLER_DEFAULTS["gains"]
+    lam: float = _CONTROLLER_DEFAULTS["lam"]
+    torque_limit: float = _CONTROLLER_DEFAULTS["torque_limit"]
+    mass_grid: float = _CONTROLLER_DEFAULTS["mass_grid"]
+
+    def __post_init__(self) -> None:
+        for name in CONTROLLER_OPTIONS:  # 2 and 2.0 are the same settings, one fingerprint
+            object.__setattr__(self, name, float(getattr(self, name)))
+
+    @property
+    def options(self) -> dict[str, float]:
+        """The keyword options of :class:`TrackingController` (everything but ``gains``)."""
+        return {name: getattr(self, name) for name in CONTROLLER_OPTIONS}
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every setting by name (for fingerprints and manifests)."""
+        return {"gains": self.gains, **self.options}
+
+    def to_json(self) -> str:
+        """The settings as JSON text with sorted keys: the ``controller`` column of a row."""
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    def build(self, params: RobotParams) -> TrackingController:
+        """The controller for the robot ``params``."""
+        return TrackingController(params, self.gains, **self.options)  # type: ignore[arg-type]
+
+
+#: Options of :class:`ControllerSpec` besides ``gains``: the keyword options of the controller.
+CONTROLLER_OPTIONS: tuple[str, ...] = tuple(f.name for f in fields(ControllerSpec)
+                                            if f.name != "gains")
+
+
+@functools.lru_cache(maxsize=256)
+def controller_pole_max_re(params: RobotParams, mass: float, controller: ControllerSpec) -> float:
+    """``ctrl_pole_max_re`` of §8: largest real part of the closed-loop poles at rest (1/s).
+
+    See :func:`benchmarks.stability.closed_loop_eigenvalues`; cached, so that it is computed
+    once per (robot parameters, mass, controller settings) in a process.
+    """
+    return float(closed_loop_eigenvalues(controller.build(params), mass)[0].real)
+
+
 @dataclass
 class RunResult:
     """The outcome of one (case, estimator, seed, mode) run: status and time series.
@@ -67,6 +138,9 @@ class RunResult:
         Wall time of each estimator update (s), NaN where none was made.
     nan_samples : int
         Measurements that were missing and not used.
+    ctrl_pole_max_re : float
+        Largest real part of the poles of the run's controller at rest
+        (:func:`controller_pole_max_re`), NaN when not computed.
     """
 
     case: str
@@ -79,6 +153,7 @@ class RunResult:
     t_end: float = float("nan")
     update_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
     nan_samples: int = 0
+    ctrl_pole_max_re: float = float("nan")
 
 
 class _Track:
@@ -133,7 +208,8 @@ def simulate(
     """Run ``specs`` on ``case`` for one ``seed`` and return one :class:`RunResult` each.
 
     ``closed`` mode takes exactly one spec, which feeds the controller; ``shadow`` mode drives
-    the plant with the oracle and feeds every spec the identical stream (§6).
+    the plant with the oracle and feeds every spec the identical stream (§6). The controller
+    is ``ControllerSpec(gains, **controller_options)``.
     """
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}; valid: {list(MODES)}")
@@ -145,7 +221,9 @@ def simulate(
     sim = case.simulator()
     setup = EstimatorSetup(case.params, case.dt, case.initial_mass_estimate,
                            np.asarray(case.noise_power))
-    controller = TrackingController(case.params, gains, **dict(controller_options or {}))
+    ctrl_spec = ControllerSpec(gains, **dict(controller_options or {}))
+    controller = ctrl_spec.build(case.params)
+    pole = controller_pole_max_re(case.params, float(case.mass.initial), ctrl_spec)
 
     def truth() -> tuple[np.ndarray, float]:
         return sim.state, sim.mass
@@ -234,6 +312,7 @@ def simulate(
             case=case.name, estimator=lab, seed=int(seed), mode=mode, series=series,
             status=status, message=message, t_end=float(t[end - 1]) if end else 0.0,
             update_s=tr.update_s[: max(end - 1, 0)], nan_samples=ests[lab].nan_samples,
+            ctrl_pole_max_re=pole,
         ))
     return results
 

@@ -1,5 +1,7 @@
 """The command-line interface and the batch: results.csv, reproducibility, resume, errors."""
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -115,6 +117,9 @@ def test_isotropic_gains_from_the_command_line_diverge(tmp_path):
                  "isotropic", "--controller-lambda", "10", "--quiet", "--out", str(out)]) == 0
     row = read_results(out / "results.csv").iloc[0]
     assert row["status"] == "diverged" and row["t_end"] < 20.0
+    assert json.loads(row["controller"]) == {"gains": "isotropic", "lam": 10.0,
+                                             "mass_grid": 0.05, "torque_limit": 50.0}
+    assert row["ctrl_pole_max_re"] == pytest.approx(1.39, abs=0.01)
     manifest = (out / "manifest.json").read_text()
     assert '"lam": 10.0' in manifest and '"controller_gains": "isotropic"' in manifest
 

@@ -25,7 +25,8 @@ def test_default_suite_plan():
     plan = load_suite("paper")
     assert plan.root_seed == 2020 and plan.suite_sha256
     labels = {s for j in plan.jobs for s in (sp.label for sp in j.specs)}
-    assert labels == {"ahgo", "ahgo_theta20", "hgo", "ekf", "ukf", "oracle"}
+    isotropic = {f"oracle_isotropic_l{lam}" for lam in (2, 5, 10, 20)}
+    assert labels == {"ahgo", "ahgo_theta20", "hgo", "ekf", "ukf", "oracle", *isotropic}
     rows = {k for j in plan.jobs for k in j.keys()}
     assert len(rows) == plan.n_rows  # no row twice
     dn = {k[3] for k in rows if k[0] == "disturbance_noise"}
@@ -33,6 +34,12 @@ def test_default_suite_plan():
     assert {k[3] for k in rows if k[0] == "nominal"} == {0}
     assert not any(k[1] == "ahgo_theta20" and k[0] != "disturbance_noise" for k in rows)
     assert {k[2] for k in rows} == {"closed", "shadow"}
+    # the §4 finding: the oracle with the paper's isotropic gains, closed loop on nominal only
+    iso = [j for j in plan.jobs if j.specs[0].label in isotropic]
+    assert {(j.case, j.mode, j.seed) for j in iso} == {("nominal", "closed", 0)}
+    assert {j.specs[0].label: (j.controller.gains, j.controller.lam) for j in iso} == {
+        f"oracle_isotropic_l{lam}": ("isotropic", float(lam)) for lam in (2, 5, 10, 20)}
+    assert all(j.controller.gains == "lqr" for j in plan.jobs if j not in iso)
 
 
 def test_seeds_and_shadow_grouping(tmp_path):
