@@ -31,7 +31,8 @@ class Metric:
     doc : str
         One line: what it measures.
     gate : tuple of (float, float), optional
-        Default ``(abs, rel)`` tolerance of the regression gate; ``None``: not gated.
+        Default ``(abs, rel)`` tolerance of the regression gate; ``None``: not gated. Only
+        metrics with direction ``"lower"`` can be gated.
     timing : bool
         It measures time on this machine: reported, never gated, and the only kind of column
         that differs between two runs of the same command.
@@ -49,9 +50,9 @@ class Metric:
     def __post_init__(self) -> None:
         if self.direction not in ("lower", "higher", "none"):
             raise ValueError(f"metric {self.name}: direction must be lower, higher or none")
-        if self.gate is not None and (self.timing or self.direction == "none"):
-            raise ValueError(f"metric {self.name}: only accuracy metrics with a direction "
-                             "can be gated")
+        if self.gate is not None and (self.timing or self.direction != "lower"):
+            raise ValueError(f"metric {self.name}: only accuracy metrics where lower is "
+                             "better can be gated (the gate judges a rise as worse)")
 
 
 #: Velocity errors are taken for t >= VEL_FROM (s), the mass RMS for t >= MASS_RMS_FROM, the
@@ -112,6 +113,10 @@ METRIC_LIST: tuple[Metric, ...] = (
     Metric("nees_mean", "-", "mean NEES", "none", _WHOLE,
            "mean normalised estimation error squared of [X; M] (7 dof), estimators with a "
            "covariance"),
+    Metric("ctrl_pole_max_re", "1/s", "controller pole max Re", "none", "upright rest",
+           "largest real part of the eigenvalues of the closed loop linearised at upright "
+           "rest with the exact state and the case's initial true mass, reference at rest "
+           "(> 0: the controller does not stabilise the robot)"),
 )
 #: The metrics by name, in column order.
 METRIC_BY_NAME: dict[str, Metric] = {m.name: m for m in METRIC_LIST}
@@ -200,11 +205,21 @@ def mass_end_error_pct(t: np.ndarray, estimate: np.ndarray, truth: np.ndarray,
 
 
 def compute_metrics(run: RunResult) -> dict[str, float]:
-    """All §8 metrics of one run; NaN where a metric has no samples (a short diverged run)."""
+    """All §8 metrics of one run, in the order of :data:`METRICS`.
+
+    Parameters
+    ----------
+    run : RunResult
+        The run; its :class:`~benchmarks.series.RunSeries` and update times.
+
+    Returns
+    -------
+    dict of str to float
+        NaN where a metric has no samples (a short diverged run).
+    """
     s = run.series
-    t, x, x_hat = s["t"], s["x"], s["x_hat"]
-    q_r = s["q_r"]
-    m, m_hat, u = s["mass"], s["mass_hat"], s["u"]
+    t, x, x_hat, q_r = s.t, s.x, s.x_hat, s.q_r
+    m, m_hat, u = s.mass, s.mass_hat, s.u
     e_track = x[:, :3] - q_r
     vel = t >= VEL_FROM
     e_vel = x_hat[vel, 3:] - x[vel, 3:]
@@ -223,6 +238,7 @@ def compute_metrics(run: RunResult) -> dict[str, float]:
         "tau_delta_rms": _rms(u[:, 1]),
         "tau_delta_max": _max_abs(u[:, 1]),
         "nan_samples": float(run.nan_samples),
+        "ctrl_pole_max_re": float(run.ctrl_pole_max_re),
     }
     if len(t) and np.isfinite(m_hat[-1]):
         err = abs(m_hat[-1] - m[-1])
@@ -240,6 +256,5 @@ def compute_metrics(run: RunResult) -> dict[str, float]:
     out["update_us_mean"] = float(np.mean(us)) if us.size else float("nan")
     out["update_us_median"] = float(np.median(us)) if us.size else float("nan")
     out["update_us_p95"] = float(np.percentile(us, 95)) if us.size else float("nan")
-    nees = s.get("nees")
-    out["nees_mean"] = float(np.nanmean(nees)) if nees is not None else float("nan")
+    out["nees_mean"] = float(np.nanmean(s.nees)) if s.nees is not None else float("nan")
     return {k: out[k] for k in METRICS}

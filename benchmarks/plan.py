@@ -15,11 +15,19 @@ A suite file (TOML) is data; users add their own::
     name = "ahgo"
     options = { theta = 20.0 }
     cases = ["disturbance_noise"]                # optional: only these cases
+    [estimators.oracle_isotropic_l2]
+    name = "oracle"
+    cases = ["nominal"]
+    modes = ["closed"]                           # optional: only these of the suite's modes
+    controller = { gains = "isotropic", lam = 2.0 }  # optional: this row's controller
 
 Seeds (§6): one root seed per suite; the noise stream of (case, seed) is
 ``SeedSequence([root_seed, crc32(case), seed])``, shared by every estimator.
-``controller_options`` (a table, e.g. ``{ lam = 5.0 }`` for the isotropic gains) go to
-:class:`benchmarks.controller.TrackingController`.
+The controller (§4) of a row is a :class:`benchmarks.runner.ControllerSpec`: the entry's
+``controller`` table (``gains``, ``lam``, ``torque_limit``, ``mass_grid``) over the suite's
+``controller_gains`` and ``controller_options`` (e.g. ``{ lam = 5.0 }``), over the defaults
+of :class:`benchmarks.controller.TrackingController`. A shadow pass runs the rows of one
+controller together: that controller drives the plant on the oracle.
 """
 
 from __future__ import annotations
@@ -32,8 +40,19 @@ from typing import Any
 import estimators
 from benchmarks.cases import get_case
 from benchmarks.controller import GAINS
-from benchmarks.runner import MODES, EstimatorSpec
-from benchmarks.tomlfile import read_toml
+from benchmarks.runner import CONTROLLER_OPTIONS, MODES, ControllerSpec, EstimatorSpec
+from benchmarks.tomlfile import (
+    Table,
+    Value,
+    bad_value,
+    integer,
+    list_of,
+    load,
+    number,
+    one_of,
+    string,
+    validate,
+)
 from plant.errors import CaseError, SuiteError
 
 SUITES_DIR = Path(__file__).with_name("suites")
@@ -41,13 +60,30 @@ SUITES_DIR = Path(__file__).with_name("suites")
 
 @dataclass(frozen=True)
 class Job:
-    """One pass of the runner: a case and seed, in one mode, for one or more estimators."""
+    """One pass of the runner: a case and seed, in one mode, for one or more estimators.
+
+    Attributes
+    ----------
+    case : str
+        Case name.
+    mode : {"closed", "shadow"}
+        Mode of the pass (§6).
+    seed : int
+        Seed of the noise stream.
+    specs : tuple of EstimatorSpec
+        The estimator rows of the pass (one in closed mode).
+    source : str
+        Built-in name or file of the case; ``""``: ``case``.
+    controller : ControllerSpec
+        The controller of the pass and of every row it writes.
+    """
 
     case: str
     mode: str
     seed: int
     specs: tuple[EstimatorSpec, ...]
-    source: str = ""  # built-in name or file of the case; defaults to ``case``
+    source: str = ""
+    controller: ControllerSpec = field(default_factory=ControllerSpec)
 
     @property
     def case_ref(self) -> str:
@@ -61,7 +97,11 @@ class Job:
 
 @dataclass
 class Plan:
-    """Everything a batch runs, in a deterministic order."""
+    """Everything a batch runs, in a deterministic order.
+
+    ``gains`` and ``controller_options`` are the suite-level controller settings (for the
+    manifest); the controller of each row is that of its job.
+    """
 
     jobs: list[Job]
     root_seed: int = 0
@@ -131,40 +171,58 @@ def unique_cases(refs: list[str], where: str = "--case") -> list[str]:
 
 
 def _jobs(cases: list[str], modes: list[str], specs: list[EstimatorSpec],
-          only: dict[str, list[str] | None], seeds: dict[str, list[int]]) -> list[Job]:
+          only: dict[str, list[str] | None], seeds: dict[str, list[int]],
+          controllers: dict[str, ControllerSpec],
+          modes_of: dict[str, list[str] | None]) -> list[Job]:
+    """Jobs in plan order: case, mode, seed, then the rows.
+
+    Closed mode: one job per row. Shadow mode: one job per controller, with every row of that
+    controller (the controller drives the plant, so rows of two controllers are two passes).
+    """
     jobs = []
     for ref in cases:
         case = get_case(ref).name
-        chosen = tuple(s for s in specs if only.get(s.label) is None or ref in only[s.label])
-        if not chosen:
-            continue
+        chosen = [s for s in specs if only.get(s.label) is None or ref in only[s.label]]
         for mode in modes:
+            here = [s for s in chosen if mode in (modes_of.get(s.label) or modes)]
             for seed in seeds[ref]:
-                if mode == "shadow":
-                    jobs.append(Job(case, mode, seed, chosen, ref))
-                else:
-                    jobs.extend(Job(case, mode, seed, (s,), ref) for s in chosen)
+                if mode == "closed":
+                    jobs.extend(Job(case, mode, seed, (s,), ref, controllers[s.label])
+                                for s in here)
+                    continue
+                for ctrl in dict.fromkeys(controllers[s.label] for s in here):
+                    group = tuple(s for s in here if controllers[s.label] == ctrl)
+                    jobs.append(Job(case, mode, seed, group, ref, ctrl))
     return jobs
 
 
-CONTROLLER_OPTIONS = ("lam", "torque_limit", "mass_grid")
+#: Schema of the controller options of a suite (:class:`TrackingController` keywords).
+CONTROLLER_OPTIONS_SCHEMA = Table({k: number(gt=0) for k in CONTROLLER_OPTIONS})
+#: Schema of an estimator entry's ``controller`` table: the gains and the options.
+CONTROLLER_SCHEMA = Table({"gains": one_of(GAINS), **CONTROLLER_OPTIONS_SCHEMA.keys})
 
 
 def check_controller_options(options: Any, where: str) -> dict[str, float]:
-    """Validate controller options: known keys, numbers > 0; errors name ``where`` and key."""
-    if not isinstance(options, dict):
-        raise SuiteError(f"{where} must be a table of {list(CONTROLLER_OPTIONS)}, "
-                         f"got {options!r}")
-    out = {}
-    for key, value in options.items():
-        if key not in CONTROLLER_OPTIONS:
-            raise SuiteError(f"{where}: unknown key {key!r} (value {value!r}); "
-                             f"valid keys: {list(CONTROLLER_OPTIONS)}")
-        if (not isinstance(value, (int, float)) or isinstance(value, bool)
-                or not value > 0 or value == float("inf")):
-            raise SuiteError(f"{where}: key {key!r} must be a finite number > 0, got {value!r}")
-        out[key] = float(value)
-    return out
+    """Validate controller options against :data:`CONTROLLER_OPTIONS_SCHEMA`.
+
+    Parameters
+    ----------
+    options : object
+        The options (a table of finite numbers > 0).
+    where : str
+        What they come from, named in the error (a file, or ``"controller options"``).
+
+    Returns
+    -------
+    dict of str to float
+
+    Raises
+    ------
+    plant.errors.SuiteError
+        Naming ``where``, the key and the value.
+    """
+    validate(options, CONTROLLER_OPTIONS_SCHEMA, file=where, error=SuiteError)
+    return {k: float(v) for k, v in options.items()}
 
 
 def plan_from_flags(cases: list[str], names: list[str], options: list[str], seeds: int,
@@ -188,87 +246,87 @@ def plan_from_flags(cases: list[str], names: list[str], options: list[str], seed
     specs = [EstimatorSpec(lab, lab, per[lab]) for lab in labels]
     for spec in specs:  # options are checked now, not in a worker halfway through
         spec.build(estimators.EstimatorSetup())
-    jobs = _jobs(cases, modes, specs, {}, {c: list(range(seeds)) for c in cases})
     ctrl = check_controller_options(controller_options or {}, "controller options")
+    controllers = {s.label: ControllerSpec(gains, **ctrl) for s in specs}
+    jobs = _jobs(cases, modes, specs, {}, {c: list(range(seeds)) for c in cases}, controllers,
+                 {})
     return Plan(jobs, root_seed, gains, ctrl, estimator_specs={s.label: s for s in specs})
 
 
-_SUITE_KEYS = {"description", "root_seed", "modes", "controller_gains", "controller_options",
-               "cases", "seeds", "estimators"}
-_SPEC_KEYS = {"name", "options", "cases"}
+#: Anything: estimator options are checked by the estimator itself.
+_ANY = Value(lambda v: True, "anything")
+#: The schema of a suite file (:mod:`benchmarks.tomlfile`).
+SUITE_SCHEMA = Table({
+    "description": string(),
+    "root_seed": integer(ge=0),
+    "modes": list_of(one_of(MODES), non_empty=True),
+    "controller_gains": one_of(GAINS),
+    "controller_options": CONTROLLER_OPTIONS_SCHEMA,
+    "cases": list_of(string(), non_empty=True),
+    "seeds": Table({"stochastic": integer(ge=1), "deterministic": integer(ge=1)}),
+    "estimators": Table(other=Table({
+        "name": string(),
+        "options": Table(other=_ANY),
+        "cases": list_of(string()),
+        "modes": list_of(one_of(MODES), non_empty=True),
+        "controller": CONTROLLER_SCHEMA,
+    })),
+}, required=("cases", "estimators"))
 
 
 def load_suite(path: str | Path) -> Plan:
-    """Load and validate a suite file into a :class:`Plan`."""
+    """Load a suite file, validated by :data:`SUITE_SCHEMA`, into a :class:`Plan`.
+
+    ``path`` is a file or the name of a built-in suite (``"paper"``, ``"gate"``).
+
+    Raises
+    ------
+    plant.errors.SuiteError
+        Naming the file, the key and the value: an unknown key (with the near miss), a value
+        of the wrong type, an unknown case or estimator, bad estimator options, or an
+        estimator's ``cases`` or ``modes`` outside the suite's.
+    """
     path = Path(path)
     if not path.exists() and (SUITES_DIR / f"{path}.toml").exists():
         path = SUITES_DIR / f"{path}.toml"
-    data, raw = read_toml(path, SuiteError, "suite")
-
-    def fail(key: str, value: Any, expected: str) -> SuiteError:
-        return SuiteError(f"{path}: key {key!r} must be {expected}, got {value!r}")
-
-    for key, value in data.items():
-        if key not in _SUITE_KEYS:
-            raise SuiteError(f"{path}: unknown key {key!r} (value {value!r}); "
-                             f"valid keys: {sorted(_SUITE_KEYS)}")
-    root_seed = data.get("root_seed", 0)
-    if not isinstance(root_seed, int) or isinstance(root_seed, bool) or root_seed < 0:
-        raise fail("root_seed", root_seed, "an integer >= 0")
-    modes = data.get("modes", ["closed"])
-    if not isinstance(modes, list) or not modes or any(m not in MODES for m in modes):
-        raise fail("modes", modes, f"a non-empty list of {list(MODES)}")
-    gains = data.get("controller_gains", "lqr")
-    if gains not in GAINS:
-        raise fail("controller_gains", gains, f"one of {list(GAINS)}")
-    ctrl = check_controller_options(data.get("controller_options", {}),
-                                    f"{path}: key 'controller_options'")
-    cases = data.get("cases")
-    if not isinstance(cases, list) or not cases or not all(isinstance(c, str) for c in cases):
-        raise fail("cases", cases, "a non-empty list of case names or files")
+    data, raw = load(path, SUITE_SCHEMA, SuiteError, "suite")
+    file = str(path)
     try:
-        cases = unique_cases(cases, f"{path}: key 'cases'")
+        cases = unique_cases(data["cases"], f"{path}: key 'cases'")
     except CaseError as exc:
-        raise SuiteError(f"{path}: key 'cases': {exc}") from None
-    seeds = data.get("seeds", {})
-    if not isinstance(seeds, dict):
-        raise fail("seeds", seeds, "a table")
-    counts = {}
-    for key, value in seeds.items():
-        if key not in ("stochastic", "deterministic"):
-            raise SuiteError(f"{path}: unknown key 'seeds.{key}' (value {value!r}); "
-                             "valid keys: ['seeds.deterministic', 'seeds.stochastic']")
-        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-            raise fail(f"seeds.{key}", value, "an integer >= 1")
-        counts[key] = value
-    table = data.get("estimators")
-    if not isinstance(table, dict) or not table:
-        raise fail("estimators", table, "a table of estimator rows")
-    specs, only = [], {}
+        raise SuiteError(f"{path}: key 'cases': {exc}", file=file, key="cases",
+                         value=data["cases"]) from None
+    modes = data.get("modes", ["closed"])
+    gains = data.get("controller_gains", "lqr")
+    ctrl = {k: float(v) for k, v in data.get("controller_options", {}).items()}
+    table = data["estimators"]
+    if not table:
+        raise bad_value(file, "estimators", table, "a table of estimator rows", SuiteError)
+    specs, only, modes_of, controllers = [], {}, {}, {}
     for label, entry in table.items():
         where = f"estimators.{label}"
-        if not isinstance(entry, dict):
-            raise fail(where, entry, "a table")
-        for key in entry:
-            if key not in _SPEC_KEYS:
-                raise SuiteError(f"{path}: unknown key '{where}.{key}' (value {entry[key]!r}); "
-                                 f"valid keys: {sorted(_SPEC_KEYS)}")
-        name = entry.get("name", label)
-        options = entry.get("options", {})
-        if not isinstance(options, dict):
-            raise fail(f"{where}.options", options, "a table")
-        spec = EstimatorSpec(label, name, options)
+        spec = EstimatorSpec(label, entry.get("name", label), entry.get("options", {}))
         try:
             spec.build(estimators.EstimatorSetup())
         except ValueError as exc:
-            raise SuiteError(f"{path}: key {where!r}: {exc}") from None
+            raise SuiteError(f"{path}: key {where!r}: {exc}", file=file, key=where,
+                             value=entry) from None
         sub = entry.get("cases")
-        if sub is not None and (not isinstance(sub, list) or any(c not in cases for c in sub)):
-            raise fail(f"{where}.cases", sub, f"a list of cases of this suite {cases}")
+        if sub is not None and any(c not in cases for c in sub):
+            raise bad_value(file, f"{where}.cases", sub, f"a list of cases of this suite {cases}",
+                            SuiteError)
+        sub_modes = entry.get("modes")
+        if sub_modes is not None and any(m not in modes for m in sub_modes):
+            raise bad_value(file, f"{where}.modes", sub_modes,
+                            f"a list of modes of this suite {modes}", SuiteError)
         specs.append(spec)
         only[label] = sub
-    seed_lists = {c: _seeds_for(c, counts.get("stochastic", 1), counts.get("deterministic", 1))
+        modes_of[label] = sub_modes
+        controllers[label] = ControllerSpec(**{"gains": gains, **ctrl,
+                                               **entry.get("controller", {})})
+    seeds = data.get("seeds", {})
+    seed_lists = {c: _seeds_for(c, seeds.get("stochastic", 1), seeds.get("deterministic", 1))
                   for c in cases}
-    jobs = _jobs(cases, modes, specs, only, seed_lists)
-    return Plan(jobs, root_seed, gains, ctrl, str(path), hashlib.sha256(raw).hexdigest(),
-                {s.label: s for s in specs})
+    jobs = _jobs(cases, modes, specs, only, seed_lists, controllers, modes_of)
+    return Plan(jobs, data.get("root_seed", 0), gains, ctrl, file,
+                hashlib.sha256(raw).hexdigest(), {s.label: s for s in specs})
