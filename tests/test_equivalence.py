@@ -86,7 +86,8 @@ def pure_runs(tmp_path_factory):
 def test_subprocess_kernels_are_plain_python(pure_runs):
     kinds = json.loads(str(pure_runs["kinds"]))
     assert set(KEY_KERNELS) <= set(kinds), sorted(set(KEY_KERNELS) - set(kinds))
-    not_plain = {k: v for k, v in kinds.items() if v != "function"}
+    # no numba dispatcher on the pure path (other callables, e.g. an lru_cache, are no kernels)
+    not_plain = {k: v for k, v in kinds.items() if "Dispatcher" in v}
     assert not not_plain, f"compiled kernels on the pure path: {not_plain}"
 
 

@@ -283,10 +283,10 @@ def test_shadow_nominal_runs_ok_and_moves_the_mass():
     for r in results:
         assert r.status == "ok", r.message
         s = r.series
-        assert np.all(np.isfinite(s["x_hat"])) and np.all(np.isfinite(s["mass_hat"]))
-        assert np.all(np.isfinite(s["nees"])) and np.all(s["cov_diag"] > 0)
-        assert abs(s["mass_hat"][-1] - 6.0) < 0.5  # from 5 kg towards the true 6 kg
-        assert np.max(np.abs(s["x_hat"][100:, 3:] - s["x"][100:, 3:])) < 0.05
+        assert np.all(np.isfinite(s.x_hat)) and np.all(np.isfinite(s.mass_hat))
+        assert np.all(np.isfinite(s.nees)) and np.all(s.cov_diag > 0)
+        assert abs(s.mass_hat[-1] - 6.0) < 0.5  # from 5 kg towards the true 6 kg
+        assert np.max(np.abs(s.x_hat[100:, 3:] - s.x[100:, 3:])) < 0.05
         assert r.nan_samples == 0
 
 
@@ -469,7 +469,7 @@ def test_shadow_run_matches_filterpy_defaults(case_name, dropout):
     case = dataclasses.replace(get_case(case_name), horizon=2.0, dropout_rate=dropout)
     runs = {r.estimator: r for r in simulate(case, [EstimatorSpec(n, n) for n in FILTERS],
                                              mode="shadow", seed=1)}
-    ys, us = runs["ekf"].series["y"], runs["ekf"].series["u"]
+    ys, us = runs["ekf"].series.y, runs["ekf"].series.u
     setup = EstimatorSetup(case.params, case.dt, case.initial_mass_estimate,
                            np.asarray(case.noise_power))
     for name, ref_cls in (("ekf", _ReferenceEKF), ("ukf", _ReferenceUKF)):
@@ -482,14 +482,14 @@ def test_shadow_run_matches_filterpy_defaults(case_name, dropout):
         assert est.nan_samples == r.nan_samples
         x_ref = np.array([e.state for e in ref])
         for j in range(6):  # scale floor 1e-3: 1 mm, 1 mrad, 1 mm/s, 1 mrad/s
-            _close(x_ref[:, j], r.series["x_hat"][:, j], floor=1e-3)
-        _close(np.array([e.mass for e in ref]), r.series["mass_hat"])
+            _close(x_ref[:, j], r.series.x_hat[:, j], floor=1e-3)
+        _close(np.array([e.mass for e in ref]), r.series.mass_hat)
         cov = np.array([np.diag(e.covariance) for e in ref])
         for j in range(DIM_Z):
-            _close(cov[:, j], r.series["cov_diag"][:, j])
+            _close(cov[:, j], r.series.cov_diag[:, j])
         if not PURE_PYTHON:
-            np.testing.assert_array_equal(x_ref, r.series["x_hat"])
-            np.testing.assert_array_equal(cov, r.series["cov_diag"])
+            np.testing.assert_array_equal(x_ref, r.series.x_hat)
+            np.testing.assert_array_equal(cov, r.series.cov_diag)
 
 
 @pytest.mark.skipif(PURE_PYTHON, reason="no compiled kernels to swap")

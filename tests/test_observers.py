@@ -23,35 +23,35 @@ def shadow_nominal():
 def test_ahgo_mass_converges_in_shadow_of_the_oracle(shadow_nominal):
     r = shadow_nominal["ahgo"]
     assert r.status == "ok" and r.mode == "shadow"
-    assert r.series["mass"][-1] == 6.0
-    assert abs(r.series["mass_hat"][-1] - 6.0) < 0.01 * 6.0
-    assert r.series["mass_hat"][0] == 5.0
+    assert r.series.mass[-1] == 6.0
+    assert abs(r.series.mass_hat[-1] - 6.0) < 0.01 * 6.0
+    assert r.series.mass_hat[0] == 5.0
 
 
 def test_ahgo_velocity_estimates_converge(shadow_nominal):
     s = shadow_nominal["ahgo"].series
-    late = s["t"] >= 2.0
-    err = s["x_hat"][late, 3:] - s["x"][late, 3:]
+    late = s.t >= 2.0
+    err = s.x_hat[late, 3:] - s.x[late, 3:]
     err_rms = np.sqrt(np.mean(err**2, axis=0))
-    sig_rms = np.sqrt(np.mean(s["x"][late, 3:] ** 2, axis=0))
+    sig_rms = np.sqrt(np.mean(s.x[late, 3:] ** 2, axis=0))
     assert np.all(err_rms < 0.05 * sig_rms), (err_rms, sig_rms)
 
 
 def test_hgo_keeps_the_nominal_mass(shadow_nominal):
     s = shadow_nominal["hgo"].series
-    assert np.all(s["mass_hat"] == 5.0)
+    assert np.all(s.mass_hat == 5.0)
     # with the wrong mass its velocity estimates are biased, worse than the AHGO's
     a = shadow_nominal["ahgo"].series
-    late = s["t"] >= 2.0
-    e_h = np.sqrt(np.mean((s["x_hat"][late, 4] - s["x"][late, 4]) ** 2))
-    e_a = np.sqrt(np.mean((a["x_hat"][late, 4] - a["x"][late, 4]) ** 2))
+    late = s.t >= 2.0
+    e_h = np.sqrt(np.mean((s.x_hat[late, 4] - s.x[late, 4]) ** 2))
+    e_a = np.sqrt(np.mean((a.x_hat[late, 4] - a.x[late, 4]) ** 2))
     assert e_a < e_h
 
 
 def test_oracle_is_the_truth(shadow_nominal):
     s = shadow_nominal["oracle"].series
-    np.testing.assert_array_equal(s["x_hat"], s["x"])
-    np.testing.assert_array_equal(s["mass_hat"], s["mass"])
+    np.testing.assert_array_equal(s.x_hat, s.x)
+    np.testing.assert_array_equal(s.mass_hat, s.mass)
 
 
 def test_ahgo_excitation_is_not_floored():
@@ -120,5 +120,5 @@ def test_registry_lists_and_rejects():
 def test_same_inputs_give_identical_estimates():
     case = dataclasses.replace(get_case("disturbance_noise"), horizon=2.0)
     runs = [simulate(case, [EstimatorSpec("ahgo", "ahgo")], seed=3)[0] for _ in range(2)]
-    np.testing.assert_array_equal(runs[0].series["x_hat"], runs[1].series["x_hat"])
-    np.testing.assert_array_equal(runs[0].series["mass_hat"], runs[1].series["mass_hat"])
+    np.testing.assert_array_equal(runs[0].series.x_hat, runs[1].series.x_hat)
+    np.testing.assert_array_equal(runs[0].series.mass_hat, runs[1].series.mass_hat)
