@@ -8,7 +8,8 @@ import numpy as np
 
 from estimators.base import _F64, Estimate, Estimator, EstimatorSetup, as_measurement
 from estimators.highgain import HIGH_GAIN_OPTIONS, high_gain_config, initial_mass, initial_state
-from estimators.kernels import AHGO_N, ahgo_update, work_array
+from estimators.kernels import ahgo_update, work_array
+from estimators.layouts import AHGO_STATE, AHGO_WORK, Z_RHO, Z_S
 from estimators.registry import register
 
 
@@ -46,17 +47,19 @@ class AdaptiveHighGainObserver(Estimator):
         self._s0 = self._option_float("S0", 0.0)
         self._mass0 = initial_mass(self)
         self._p = setup.params.as_array()
-        self._w = work_array(AHGO_N, self._cfg, self._p, setup.dt)
+        self._w = work_array(AHGO_STATE, self._cfg, self._p, setup.dt)
+        #: Named views of the state block of the work array (they share its memory).
+        self._views = AHGO_STATE.views(AHGO_WORK.view(self._w, "state"))
 
     def reset(self, y0: np.ndarray) -> Estimate:
         """``X̂(0) = [y_0; 0]``, ``Λ(0) = 0``, ``S(0) = S0``, ``rhô(0) = mass0`` (§5.1)."""
         self.nan_samples = 0
         y, ok = self._measurement(y0)
-        z = self._z
-        z[:] = 0.0
-        z[:6] = initial_state(y, ok)
-        z[12] = self._s0
-        z[13] = self._mass0
+        self._z[:] = 0.0
+        v = self._views
+        v["x_hat"][:] = initial_state(y, ok)
+        v["S"][:] = self._s0
+        v["rho"][:] = self._mass0
         return self._estimate()
 
     def update(self, t: float, y: np.ndarray, u_prev: np.ndarray) -> Estimate:
@@ -77,17 +80,17 @@ class AdaptiveHighGainObserver(Estimator):
     @property
     def _z(self) -> np.ndarray:
         """``z = [X̂, Λ1, Λ2, S, rhô]`` (14), a view of the work array."""
-        return self._w[:AHGO_N]
+        return AHGO_WORK.view(self._w, "state")
 
     def _estimate(self) -> Estimate:
-        return Estimate(state=self._z[:6].copy(), mass=float(self._z[13]))
+        return Estimate(state=self._views["x_hat"].copy(), mass=float(self._z[Z_RHO]))
 
     @property
     def sensitivity(self) -> np.ndarray:
-        """``Λ`` (6,), the sensitivity of the state estimate to the mass."""
-        return self._z[6:12].copy()
+        """``Λ = [Λ1; Λ2]`` (6,), the sensitivity of the state estimate to the mass."""
+        return np.concatenate([self._views["lam1"], self._views["lam2"]])
 
     @property
     def excitation(self) -> float:
         """``S``, the excitation (information) of the mass."""
-        return float(self._z[12])
+        return float(self._z[Z_S])

@@ -50,14 +50,14 @@ import numpy as np
 
 from estimators.base import Estimate, Estimator, EstimatorSetup
 from estimators.highgain import initial_mass, initial_state
+from estimators.layouts import AUG_PARAMS, DIM_Z, MASS, N_X, PA_MASS_MAX, PA_MASS_MIN
 from plant._jit import jit
 from plant.kernels import fg, fg_dmass, inertias
-from plant.params import RobotParams
+from plant.params import D_, G_, L_, M_L, R_, RobotParams
 
-#: Dimension of the augmented state ``z = [X; M]``.
-DIM_Z = 7
-#: Index of the mass in ``z``.
-MASS = 6
+#: Number of measured coordinates, ``y = [x, psi, delta]`` (§2).
+DIM_Y = 3
+
 
 
 class CovarianceError(ArithmeticError):
@@ -75,9 +75,11 @@ def augmented_params(params: RobotParams) -> np.ndarray:
     Returns
     -------
     ndarray, shape (12,)
+        :data:`~estimators.layouts.AUG_PARAMS`:
         ``[m_w, R, D, J_w, K_w, m_l, J_l, K_l, l, g, mass_min, mass_max]``.
     """
-    return np.concatenate([params.as_array(), [float(params.mass_min), float(params.mass_max)]])
+    return AUG_PARAMS.pack(robot=params.as_array(), mass_min=float(params.mass_min),
+                           mass_max=float(params.mass_max))
 
 
 # --------------------------------------------------------------------------------------------
@@ -104,8 +106,8 @@ def fg_jacobian(psi, xd, psid, deltad, mass, p):
         is :func:`plant.kernels.fg_dmass`; the others are derived by hand from §2 with
         ``dI3/dpsi = I3'``, ``dI3'/dpsi = 2 m_u l² (c² - s²)``, ``dDen/dpsi = 2 b² s c``.
     """
-    R, D, l, g = p[1], p[2], p[8], p[9]
-    m_u = mass - p[5]
+    R, D, l, g = p[R_], p[D_], p[L_], p[G_]
+    m_u = mass - p[M_L]
     s, c, I1, b, I2, I3, I3p = inertias(psi, mass, p)
     dI3p = 2.0 * m_u * l * l * (c * c - s * s)  # d I3' / d psi
     den = I1 * I2 - b * b * c * c
@@ -162,15 +164,16 @@ def augmented_rhs(z, u, pa):
     u : ndarray, shape (2,)
         ``[tau_psi, tau_delta]`` (N m).
     pa : ndarray, shape (12,)
-        :func:`augmented_params`; the mass is clipped to ``[pa[10], pa[11]]`` inside the model.
+        :func:`augmented_params`; the mass is clipped to its ``[mass_min, mass_max]`` inside
+        the model.
 
     Returns
     -------
     ndarray, shape (7,)
     """
-    mc = min(max(z[6], pa[10]), pa[11])
+    mc = min(max(z[MASS], pa[PA_MASS_MIN]), pa[PA_MASS_MAX])
     f1, f2, f3, g11, g21, g32 = fg(z[1], z[3], z[4], z[5], mc, pa)
-    out = np.zeros(7)
+    out = np.zeros(DIM_Z)
     out[0] = z[3]
     out[1] = z[4]
     out[2] = z[5]
@@ -188,21 +191,21 @@ def augmented_rhs_jacobian(z, u, pa):
     there); on the bounds themselves the interior derivative is used, so that a mean clipped
     onto a bound can still move back inside.
     """
-    mass = z[6]
-    inside = (mass >= pa[10]) and (mass <= pa[11])
-    mc = min(max(mass, pa[10]), pa[11])
+    mass = z[MASS]
+    inside = (mass >= pa[PA_MASS_MIN]) and (mass <= pa[PA_MASS_MAX])
+    mc = min(max(mass, pa[PA_MASS_MIN]), pa[PA_MASS_MAX])
     J = fg_jacobian(z[1], z[3], z[4], z[5], mc, pa)
-    A = np.zeros((7, 7))
+    A = np.zeros((DIM_Z, DIM_Z))
     A[0, 3] = 1.0
     A[1, 4] = 1.0
     A[2, 5] = 1.0
-    cols = (1, 3, 4, 5, 6)  # psi, x', psi', delta', M
+    cols = (1, 3, 4, 5, MASS)  # psi, x', psi', delta', M
     for r in range(3):
         ur = u[0] if r < 2 else u[1]
         for j in range(5):
             A[3 + r, cols[j]] = J[r, j] + J[3 + r, j] * ur
         if not inside:
-            A[3 + r, 6] = 0.0
+            A[3 + r, MASS] = 0.0
     return A
 
 
@@ -224,7 +227,7 @@ def augmented_rk4(z, u, pa, dt):
     Returns
     -------
     ndarray, shape (7,)
-        The prediction of ``z`` at ``t_k``; its mass component equals ``z[6]`` (``M' = 0``).
+        The prediction of ``z`` at ``t_k``; its mass component is that of ``z`` (``M' = 0``).
     """
     k1 = augmented_rhs(z, u, pa)
     k2 = augmented_rhs(z + 0.5 * dt * k1, u, pa)
@@ -240,7 +243,7 @@ def augmented_rk4_with_jacobian(z, u, pa, dt):
     ``Phi`` is the chain rule through the RK4 stages given in the module docstring, with the
     analytic continuous Jacobian :func:`augmented_rhs_jacobian` at each stage argument.
     """
-    eye = np.eye(7)
+    eye = np.eye(DIM_Z)
     k1 = augmented_rhs(z, u, pa)
     K1 = augmented_rhs_jacobian(z, u, pa)
     z2 = z + 0.5 * dt * k1
@@ -317,13 +320,13 @@ def ukf_fx_sigmas(sigmas, dt, u, pa):
 @jit
 def measure(z):
     """Measurement model ``h(z) = z[0:3] = [x, psi, delta]`` (§2, §5.3)."""
-    return z[:3].copy()
+    return z[:DIM_Y].copy()
 
 
 @jit
 def measure_jacobian(z):
     """Jacobian of :func:`measure`: ``H = [I3, 0]`` (3×7)."""
-    H = np.zeros((3, 7))
+    H = np.zeros((DIM_Y, DIM_Z))
     H[0, 0] = 1.0
     H[1, 1] = 1.0
     H[2, 2] = 1.0
@@ -340,7 +343,7 @@ def state_is_finite(x, P):
 def finish_step(x, P, lo, hi):
     """End of a filter step (§5.3): clip the mass mean, check and symmetrise ``P``.
 
-    The mass mean ``x[6]`` is clipped into ``[lo, hi]`` when it is finite; then ``x`` and
+    The mass mean ``x[MASS]`` is clipped into ``[lo, hi]`` when it is finite; then ``x`` and
     ``P`` must be finite and ``P_s = (P + Pᵀ) / 2`` must be positive definite, which is
     checked by a Cholesky factorisation (``numpy.linalg.cholesky``; its
     ``numpy.linalg.LinAlgError`` is not caught here).
@@ -374,9 +377,9 @@ def finish_step(x, P, lo, hi):
         If ``code`` would be 0 but ``P_sym`` is not positive definite.
     """
     xo = x.copy()
-    m = xo[6]
+    m = xo[MASS]
     if math.isfinite(m):
-        xo[6] = min(max(m, lo), hi)
+        xo[MASS] = min(max(m, lo), hi)
     Ps = 0.5 * (P + P.T)
     code = 0
     if not np.all(np.isfinite(xo)):
@@ -385,7 +388,7 @@ def finish_step(x, P, lo, hi):
         code = 2
     else:
         np.linalg.cholesky(Ps)
-    return code, xo, Ps, Ps.copy(), xo[:6].copy()
+    return code, xo, Ps, Ps.copy(), xo[:N_X].copy()
 
 
 # --------------------------------------------------------------------------------------------
@@ -426,10 +429,11 @@ def process_noise(dt: float, q_pos: float, q_vel: float, q_mass: float) -> np.nd
     ndarray, shape (7, 7)
     """
     Q = np.zeros((DIM_Z, DIM_Z))
-    for i in range(3):
+    for i in range(DIM_Y):  # position i, velocity i + 3
+        v = i + DIM_Y
         Q[i, i] = q_vel * dt**3 / 3.0 + q_pos * dt
-        Q[i, i + 3] = Q[i + 3, i] = q_vel * dt**2 / 2.0
-        Q[i + 3, i + 3] = q_vel * dt
+        Q[i, v] = Q[v, i] = q_vel * dt**2 / 2.0
+        Q[v, v] = q_vel * dt
     Q[MASS, MASS] = q_mass * dt
     return Q
 
@@ -529,7 +533,7 @@ class AugmentedKalmanFilter(Estimator):
         y, ok = self._measurement(y0)
         self._kf = self._make_filter()
         x = np.empty(DIM_Z)
-        x[:6] = initial_state(y, ok)
+        x[:N_X] = initial_state(y, ok)
         x[MASS] = self._mass0
         self._kf.x = x
         self._kf.P = self.initial_covariance(ok)
@@ -550,5 +554,5 @@ class AugmentedKalmanFilter(Estimator):
 
     def _estimate(self) -> Estimate:
         x = self._kf.x
-        return Estimate(state=x[:6].copy(), mass=float(x[MASS]),
+        return Estimate(state=x[:N_X].copy(), mass=float(x[MASS]),
                         covariance=np.array(self._kf.P, dtype=np.float64, copy=True))

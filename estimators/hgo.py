@@ -8,7 +8,8 @@ import numpy as np
 
 from estimators.base import _F64, Estimate, Estimator, EstimatorSetup, as_measurement
 from estimators.highgain import HIGH_GAIN_OPTIONS, high_gain_config, initial_mass, initial_state
-from estimators.kernels import HGO_N, hgo_update, work_array
+from estimators.kernels import hgo_update, work_array
+from estimators.layouts import HGO_STATE, HGO_WORK
 from estimators.registry import register
 
 
@@ -34,12 +35,12 @@ class HighGainObserver(Estimator):
         self._cfg = high_gain_config(self)
         self._mass = initial_mass(self)
         self._p = setup.params.as_array()
-        self._w = work_array(HGO_N, self._cfg, self._p, setup.dt, self._mass)
+        self._w = work_array(HGO_STATE, self._cfg, self._p, setup.dt, self._mass)
 
     @property
     def _x(self) -> np.ndarray:
         """``X̂`` (6), a view of the work array."""
-        return self._w[:HGO_N]
+        return HGO_WORK.view(self._w, "state")
 
     def reset(self, y0: np.ndarray) -> Estimate:
         """``X̂(0) = [y_0; 0]``."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from estimators.base import Estimator
+from estimators.layouts import HG_CONFIG
 
 #: Options common to the AHGO and the HGO, with their §5.1 defaults.
 HIGH_GAIN_OPTIONS: dict[str, float | None] = {
@@ -18,14 +19,15 @@ HIGH_GAIN_OPTIONS: dict[str, float | None] = {
 
 
 def high_gain_config(est: Estimator, mu: float = 1.0) -> np.ndarray:
-    """Validate the options of ``est`` and pack ``[θ, μ, K1, K2, psi_sat, vel_sat, m_lo, m_hi]``."""
+    """Validate the options of ``est`` and pack them as :data:`~estimators.layouts.HG_CONFIG`."""
     theta = est._option_float("theta", 0.0)
     k1 = est._option_float("K1", 0.0)
     k2 = est._option_float("K2", 0.0)
     psi_sat = est._option_float("psi_sat", 0.0)
     vel_sat = est._option_float("vel_sat", 0.0)
     lo, hi = est.mass_bounds
-    return np.array([theta, mu, k1, k2, psi_sat, vel_sat, lo, hi], dtype=np.float64)
+    return HG_CONFIG.pack(theta=theta, mu=mu, K1=k1, K2=k2, psi_sat=psi_sat, vel_sat=vel_sat,
+                          mass_min=lo, mass_max=hi)
 
 
 def initial_mass(est: Estimator) -> float:

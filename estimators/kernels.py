@@ -1,8 +1,10 @@
 """Compiled kernels of the high-gain observers (model.md §5.1, §5.2).
 
-The AHGO state is packed as ``z = [X̂ (6), Λ1 (3), Λ2 (3), S, rhô]`` (14); the HGO state is
-``X̂`` (6). ``inject = False`` turns the output injection off (a missing sample: prediction
-only). ``cfg`` packs ``[theta, mu, K1, K2, psi_sat, vel_sat, mass_min, mass_max]``.
+The AHGO state is ``z = [X̂ (6), Λ1 (3), Λ2 (3), S, rhô]`` (14, :data:`AHGO_STATE`); the HGO
+state is ``X̂`` (6). ``inject = False`` turns the output injection off (a missing sample:
+prediction only). ``cfg`` is :data:`HG_CONFIG`,
+``[theta, mu, K1, K2, psi_sat, vel_sat, mass_min, mass_max]``. Every index is a named
+constant of :mod:`estimators.layouts`.
 
 The per-sample entry points of the observers are :func:`ahgo_update` and :func:`hgo_update`:
 one compiled call checks the measurement (any NaN or inf: prediction only), takes the RK4 step
@@ -14,8 +16,43 @@ from __future__ import annotations
 
 import numpy as np
 
+from estimators.layouts import (
+    AHGO_N,
+    AHGO_STATE,
+    AW_CFG,
+    AW_CFG_END,
+    AW_DT,
+    AW_P,
+    AW_P_END,
+    C_K1,
+    C_K2,
+    C_MASS_MAX,
+    C_MASS_MIN,
+    C_MU,
+    C_PSI_SAT,
+    C_THETA,
+    C_VEL_SAT,
+    HG_CONFIG,
+    HGO_N,
+    HGO_STATE,
+    HW_CFG,
+    HW_CFG_END,
+    HW_DT,
+    HW_P,
+    HW_P_END,
+    HW_RHO,
+    Z_L1,
+    Z_L2,
+    Z_RHO,
+    Z_S,
+    observer_work,
+)
 from plant._jit import jit
 from plant.kernels import all_finite, fg, fg_dmass
+from plant.layout import Layout
+
+__all__ = ["AHGO_N", "AHGO_STATE", "HGO_N", "HGO_STATE", "HG_CONFIG", "S_GUARD", "ahgo_rhs",
+           "ahgo_step", "ahgo_update", "hgo_rates", "hgo_step", "hgo_update", "work_array"]
 
 #: Division guard for S: only the division is guarded, S itself is never floored (§5.1).
 S_GUARD = 1e-300
@@ -64,9 +101,10 @@ def ahgo_rhs(z, y, u, cfg, p, inject):
     estimate, not the observer. Only the division by ``S`` is guarded (:data:`S_GUARD`);
     ``S`` itself is never floored (§5.1 trap).
     """
-    theta, mu, K1, K2 = cfg[0], cfg[1], cfg[2], cfg[3]
-    psi_sat, vel_sat, m_lo, m_hi = cfg[4], cfg[5], cfg[6], cfg[7]
-    rho = z[13]
+    theta, mu, K1, K2 = cfg[C_THETA], cfg[C_MU], cfg[C_K1], cfg[C_K2]
+    psi_sat, vel_sat = cfg[C_PSI_SAT], cfg[C_VEL_SAT]
+    m_lo, m_hi = cfg[C_MASS_MIN], cfg[C_MASS_MAX]
+    rho = z[Z_RHO]
     # Lipschitz prolongation phi_s: saturated arguments, mass clipped to the admissible range
     psi = _clip(z[1], -psi_sat, psi_sat)
     v0 = _clip(z[3], -vel_sat, vel_sat)
@@ -82,29 +120,32 @@ def ahgo_rhs(z, y, u, cfg, p, inject):
         e0 = y[0] - z[0]
         e1 = y[1] - z[1]
         e2 = y[2] - z[2]
-    S = z[12]
+    S = z[Z_S]
     inv_s = 1.0 / max(S, S_GUARD)
-    le = z[6] * e0 + z[7] * e1 + z[8] * e2  # Λ1 · e
-    out = np.empty(14)
+    a0, a1, a2 = z[Z_L1], z[Z_L1 + 1], z[Z_L1 + 2]  # Λ1
+    b0, b1, b2 = z[Z_L2], z[Z_L2 + 1], z[Z_L2 + 2]  # Λ2
+    le = a0 * e0 + a1 * e1 + a2 * e2  # Λ1 · e
+    out = np.empty(AHGO_N)
     th2 = theta * theta
-    out[0] = z[3] + theta * (K1 * e0 + z[6] * le * inv_s)
-    out[1] = z[4] + theta * (K1 * e1 + z[7] * le * inv_s)
-    out[2] = z[5] + theta * (K1 * e2 + z[8] * le * inv_s)
-    out[3] = f1 + g11 * u[0] + th2 * (K2 * e0 + z[9] * le * inv_s)
-    out[4] = f2 + g21 * u[0] + th2 * (K2 * e1 + z[10] * le * inv_s)
-    out[5] = f3 + g32 * u[1] + th2 * (K2 * e2 + z[11] * le * inv_s)
-    out[6] = theta * (z[9] - K1 * z[6])
-    out[7] = theta * (z[10] - K1 * z[7])
-    out[8] = theta * (z[11] - K1 * z[8])
-    out[9] = -theta * K2 * z[6] + (df1 + dg11 * u[0]) / theta
-    out[10] = -theta * K2 * z[7] + (df2 + dg21 * u[0]) / theta
-    out[11] = -theta * K2 * z[8] + (df3 + dg32 * u[1]) / theta
-    out[12] = -theta * mu * S + theta * (z[6] * z[6] + z[7] * z[7] + z[8] * z[8])
+    # X̂ (positions, then velocities: X̂ = [q; q'], rows 0-2 and 3-5 of the state of §2)
+    out[0] = z[3] + theta * (K1 * e0 + a0 * le * inv_s)
+    out[1] = z[4] + theta * (K1 * e1 + a1 * le * inv_s)
+    out[2] = z[5] + theta * (K1 * e2 + a2 * le * inv_s)
+    out[3] = f1 + g11 * u[0] + th2 * (K2 * e0 + b0 * le * inv_s)
+    out[4] = f2 + g21 * u[0] + th2 * (K2 * e1 + b1 * le * inv_s)
+    out[5] = f3 + g32 * u[1] + th2 * (K2 * e2 + b2 * le * inv_s)
+    out[Z_L1] = theta * (b0 - K1 * a0)
+    out[Z_L1 + 1] = theta * (b1 - K1 * a1)
+    out[Z_L1 + 2] = theta * (b2 - K1 * a2)
+    out[Z_L2] = -theta * K2 * a0 + (df1 + dg11 * u[0]) / theta
+    out[Z_L2 + 1] = -theta * K2 * a1 + (df2 + dg21 * u[0]) / theta
+    out[Z_L2 + 2] = -theta * K2 * a2 + (df3 + dg32 * u[1]) / theta
+    out[Z_S] = -theta * mu * S + theta * (a0 * a0 + a1 * a1 + a2 * a2)
     drho = theta * le * inv_s
     # projection: the estimate does not leave the admissible range
     if (rho <= m_lo and drho < 0.0) or (rho >= m_hi and drho > 0.0):
         drho = 0.0
-    out[13] = drho
+    out[Z_RHO] = drho
     return out
 
 
@@ -116,7 +157,7 @@ def ahgo_step(z, y, u, cfg, p, dt, inject):
     k3 = ahgo_rhs(z + 0.5 * dt * k2, y, u, cfg, p, inject)
     k4 = ahgo_rhs(z + dt * k3, y, u, cfg, p, inject)
     zn = z + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    zn[13] = _clip(zn[13], cfg[6], cfg[7])
+    zn[Z_RHO] = _clip(zn[Z_RHO], cfg[C_MASS_MIN], cfg[C_MASS_MAX])
     return zn
 
 
@@ -129,8 +170,8 @@ def hgo_rates(x0, x1, x2, x3, x4, x5, y, u, rho, cfg, p, inject):
     ``X̂2' = θ² K2 e + F + G u`` with ``e = y - X̂1`` (``e = 0`` when ``inject`` is False) and
     F, G at the saturated arguments of the prolongation.
     """
-    theta, K1, K2 = cfg[0], cfg[2], cfg[3]
-    psi_sat, vel_sat = cfg[4], cfg[5]
+    theta, K1, K2 = cfg[C_THETA], cfg[C_K1], cfg[C_K2]
+    psi_sat, vel_sat = cfg[C_PSI_SAT], cfg[C_VEL_SAT]
     psi = _clip(x1, -psi_sat, psi_sat)
     v0 = _clip(x3, -vel_sat, vel_sat)
     v1 = _clip(x4, -vel_sat, vel_sat)
@@ -174,30 +215,20 @@ def hgo_step(x, y, u, rho, cfg, p, dt, inject):
     return out
 
 
-#: Length of the AHGO state ``z`` and of the HGO state ``X̂``.
-AHGO_N = 14
-HGO_N = 6
-#: Offsets, after the observer state, of the constants in a work array (:func:`work_array`).
-W_CFG = 0
-W_P = 8
-W_DT = 18
-W_RHO = 19
-W_LEN = 20
-
-
-def work_array(n_state: int, cfg: np.ndarray, p: np.ndarray, dt: float,
+def work_array(state: Layout, cfg: np.ndarray, p: np.ndarray, dt: float,
                rho: float = 0.0) -> np.ndarray:
     """The work array of :func:`ahgo_update` / :func:`hgo_update`: state, then constants.
 
-    Layout ``[state (n_state), cfg (8), p (10), dt, rho]``, the state zero; one array so
-    that a compiled call has few arguments to unbox (model.md §5.1, §5.2).
+    Layout :func:`estimators.layouts.observer_work` ``[state, cfg (8), p (10), dt, rho]``,
+    the state zero; one array so that a compiled call has few arguments to unbox (model.md
+    §5.1, §5.2).
 
     Parameters
     ----------
-    n_state : int
-        :data:`AHGO_N` or :data:`HGO_N`.
+    state : Layout
+        :data:`AHGO_STATE` or :data:`HGO_STATE`.
     cfg : ndarray, shape (8,)
-        ``[theta, mu, K1, K2, psi_sat, vel_sat, mass_min, mass_max]`` (§5.1).
+        :data:`HG_CONFIG` ``[theta, mu, K1, K2, psi_sat, vel_sat, mass_min, mass_max]``.
     p : ndarray, shape (10,)
         :meth:`plant.params.RobotParams.as_array`.
     dt : float
@@ -207,10 +238,10 @@ def work_array(n_state: int, cfg: np.ndarray, p: np.ndarray, dt: float,
 
     Returns
     -------
-    ndarray, shape (n_state + W_LEN,)
+    ndarray
+        Of the length of :func:`~estimators.layouts.observer_work` ``(state)``.
     """
-    return np.concatenate([np.zeros(n_state), np.asarray(cfg, dtype=np.float64),
-                           np.asarray(p, dtype=np.float64), [float(dt), float(rho)]])
+    return observer_work(state).pack(cfg=cfg, p=p, dt=float(dt), rho=float(rho))
 
 
 @jit
@@ -219,28 +250,27 @@ def ahgo_update(w, y, u):
 
     ``y`` is used only if every entry is finite; otherwise the step is prediction only
     (``injected`` is False and the caller counts the missing sample). Same arithmetic as
-    :func:`ahgo_step` on ``z = w[:AHGO_N]``.
+    :func:`ahgo_step` on the state block of ``w`` (:data:`estimators.layouts.AHGO_WORK`).
     """
     inject = all_finite(y)
-    c = AHGO_N
-    zn = ahgo_step(w[0:AHGO_N], y, u, w[c + W_CFG:c + W_CFG + 8], w[c + W_P:c + W_P + 10],
-                   w[c + W_DT], inject)
+    zn = ahgo_step(w[0:AHGO_N], y, u, w[AW_CFG:AW_CFG_END], w[AW_P:AW_P_END], w[AW_DT],
+                   inject)
     for i in range(AHGO_N):
         w[i] = zn[i]
-    return zn[:6].copy(), zn[13], inject
+    return zn[:HGO_N].copy(), zn[Z_RHO], inject
 
 
 @jit
 def hgo_update(w, y, u):
     """One HGO sample in place on the work array ``w`` (§5.2): returns ``(X̂, injected)``.
 
-    The mass is fixed at ``w[HGO_N + W_RHO]``; the returned ``X̂`` is a new array. Same
-    arithmetic as :func:`hgo_step` on ``X̂ = w[:HGO_N]``.
+    The mass is fixed at the ``rho`` entry of ``w`` (:data:`estimators.layouts.HGO_WORK`);
+    the returned ``X̂`` is a new array. Same arithmetic as :func:`hgo_step` on the state
+    block of ``w``.
     """
     inject = all_finite(y)
-    c = HGO_N
-    xn = hgo_step(w[0:HGO_N], y, u, w[c + W_RHO], w[c + W_CFG:c + W_CFG + 8],
-                  w[c + W_P:c + W_P + 10], w[c + W_DT], inject)
+    xn = hgo_step(w[0:HGO_N], y, u, w[HW_RHO], w[HW_CFG:HW_CFG_END], w[HW_P:HW_P_END],
+                  w[HW_DT], inject)
     for i in range(HGO_N):
         w[i] = xn[i]
     return xn, inject
