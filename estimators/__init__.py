@@ -2,7 +2,8 @@
 
 from estimators import ahgo, ekf, hgo, oracle, ukf  # noqa: F401  (registration)
 from estimators.base import Estimate, Estimator, EstimatorSetup
-from estimators.registry import describe, get, make, names, register
+from estimators.options import OptionSet, OptionSpec, option
+from estimators.registry import describe, get, make, names, option_specs, register
 
-__all__ = ["Estimate", "Estimator", "EstimatorSetup", "describe", "get", "make", "names",
-           "register"]
+__all__ = ["Estimate", "Estimator", "EstimatorSetup", "OptionSet", "OptionSpec", "describe",
+           "get", "make", "names", "option", "option_specs", "register"]

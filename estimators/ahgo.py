@@ -2,20 +2,42 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 
-from estimators.base import _F64, Estimate, Estimator, EstimatorSetup, as_measurement
-from estimators.highgain import HIGH_GAIN_OPTIONS, high_gain_config, initial_mass, initial_state
+from estimators.base import (
+    _F64,
+    Estimate,
+    Estimator,
+    EstimatorSetup,
+    as_measurement,
+    initial_mass,
+    initial_state,
+)
+from estimators.highgain import HighGainOptions, high_gain_config
 from estimators.kernels import ahgo_update, work_array
 from estimators.layouts import AHGO_STATE, AHGO_WORK, Z_RHO, Z_S
+from estimators.options import option
 from estimators.registry import register
+
+
+@dataclass(frozen=True, kw_only=True)
+class AHGOOptions(HighGainOptions):
+    """Options of the AHGO: those of the high-gain observers, then ``mu`` and ``S0`` (§5.1)."""
+
+    mu: float = option(1.0, min=0.0, doc="Forgetting factor μ of the excitation S (§5.1).")
+    S0: float = option(1.0, min=0.0, min_inclusive=False,
+                       doc="Initial excitation S(0) of the mass (§5.1).")
 
 
 @register
 class AdaptiveHighGainObserver(Estimator):
-    r"""Joint estimation of the velocities and the body mass (§5.1).
+    r"""Joint estimation of the velocities and the body mass (model.md §5.1).
+
+    The adaptive high-gain observer of Farza et al. [1]_, a high-gain observer [2]_ [3]_ of
+    the state with the unknown mass ``ρ`` adapted by a gradient on the output error:
 
     .. math::
 
@@ -26,26 +48,39 @@ class AdaptiveHighGainObserver(Estimator):
         \dot S &= -\theta \mu S + \theta \Lambda^T C^T C \Lambda \\
         \dot{\hat\rho} &= \theta S^{-1} \Lambda^T C^T (y - C \hat X)
 
-    with ``Δθ = diag(I, I/θ)``, ``K = [K1 I; K2 I]``, ``φ_s`` the Lipschitz prolongation
-    (saturated pitch and velocities, mass clipped), ``rhô'`` projected to zero at the mass
-    bounds. Each update integrates ``[t_{k-1}, t_k]`` with one RK4 step, ``u_{k-1}`` and the
-    newest sample ``y_k`` held (§5 timing contract). ``S`` is never floored: only the division
-    is guarded. A missing (NaN) sample turns the injection off for that step.
+    with :math:`\Delta_\theta = \mathrm{diag}(I_3, I_3/\theta)`,
+    :math:`K = [K_1 I_3; K_2 I_3]`, :math:`\varphi_s` the Lipschitz prolongation (saturated
+    pitch and velocities, mass clipped) and :math:`\dot{\hat\rho}` projected to zero at the
+    mass bounds. Each update integrates ``[t_{k-1}, t_k]`` with one RK4 step, ``u_{k-1}`` and
+    the newest sample ``y_k`` held (§5 timing contract). ``S`` is never floored: only the
+    division is guarded. A missing (NaN) sample turns the injection off for that step.
 
-    Options: ``theta`` (10), ``mu`` (1), ``K1`` (2), ``K2`` (1), ``S0`` (1), ``psi_sat`` (0.6 rad),
-    ``vel_sat`` (5), ``mass0`` (the case's ``rhô(0)``).
+    Parameters
+    ----------
+    setup : EstimatorSetup
+        Robot parameters, sample time, initial mass guess (§5).
+    **options
+        See the Options section.
+
+    References
+    ----------
+    .. [1] M. Farza, M. M'Saad, T. Maatoug, M. Kamoun, "Adaptive observers for nonlinearly
+       parameterized class of nonlinear systems", Automatica 45(10), 2292-2299, 2009.
+    .. [2] J.-P. Gauthier, I. Kupka, *Deterministic Observation Theory and Applications*,
+       Cambridge University Press, 2001.
+    .. [3] H. K. Khalil, *High-Gain Observers in Nonlinear Feedback Control*, SIAM, 2017.
     """
 
     name: ClassVar[str] = "ahgo"
     summary: ClassVar[str] = "adaptive high-gain observer of the paper (§5.1), mass estimated"
-    OPTIONS: ClassVar[dict[str, Any]] = {**HIGH_GAIN_OPTIONS, "mu": 1.0, "S0": 1.0}
+    Options: ClassVar[type[AHGOOptions]] = AHGOOptions
+    opts: AHGOOptions
 
     def __init__(self, setup: EstimatorSetup, **options: Any) -> None:
         super().__init__(setup, **options)
-        mu = self._option_float("mu", 0.0)
-        self._cfg = high_gain_config(self, mu)
-        self._s0 = self._option_float("S0", 0.0)
-        self._mass0 = initial_mass(self)
+        self._cfg = high_gain_config(self.opts, setup.params, self.opts.mu)
+        self._s0 = self.opts.S0
+        self._mass0 = initial_mass(self.opts.mass0, setup)
         self._p = setup.params.as_array()
         self._w = work_array(AHGO_STATE, self._cfg, self._p, setup.dt)
         #: Named views of the state block of the work array (they share its memory).

@@ -36,22 +36,33 @@ The kernels also cover the filterpy hooks and the per-step bookkeeping of both f
 and :func:`finish_step`, the covariance guard run after every step (mass clipping, symmetrised
 ``P``, Cholesky check).
 
-The Python part of the module holds what the two filters share: the options, the noise
-matrices, the guard's error messages (:func:`covariance_error`) and the reset/estimate logic
-(§5.3; values and reasoning in ``docs/tuning.md``, timings in ``docs/performance.md``).
+The Python part of the module holds what the two filters share: the options
+(:class:`KalmanOptions`), the noise matrices, the guard's error messages
+(:func:`covariance_error`) and the reset/estimate logic (§5.3; values and reasoning in
+``docs/tuning.md``, timings in ``docs/performance.md``).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
+import sys
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 
-from estimators.base import Estimate, Estimator, EstimatorSetup
-from estimators.highgain import initial_mass, initial_state
+from estimators.base import (
+    Estimate,
+    Estimator,
+    EstimatorSetup,
+    initial_mass,
+    initial_state,
+    mass0_option,
+)
 from estimators.layouts import AUG_PARAMS, DIM_Z, MASS, N_X, PA_MASS_MAX, PA_MASS_MIN
+from estimators.options import OptionSet, option
 from plant._jit import jit
+from plant.errors import OptionError
 from plant.kernels import fg, fg_dmass, inertias
 from plant.params import D_, G_, L_, M_L, R_, RobotParams
 
@@ -394,19 +405,32 @@ def finish_step(x, P, lo, hi):
 # --------------------------------------------------------------------------------------------
 # what the two filters share (Python)
 # --------------------------------------------------------------------------------------------
-#: Options common to the EKF and the UKF with their defaults (``docs/tuning.md``).
-KALMAN_OPTIONS: dict[str, float | None] = {
-    "q_pos": 1e-8,  # white-noise intensity on each position rate ((m or rad)²/s)
-    "q_vel": 3e-3,  # white-noise acceleration intensity per axis ((m/s² or rad/s²)² s)
-    "q_mass": 1e-4,  # random-walk intensity of the mass (kg²/s)
-    "r_floor": 1e-8,  # floor of the measurement variance ((1e-4 m or rad)²)
-    "p0_pos": None,  # initial position std; None: the measurement std sqrt(R_ii)
-    "p0_vel": 0.5,  # initial velocity std (m/s, rad/s)
-    "p0_mass": 1.0,  # initial mass std (kg)
-    "mass0": None,  # initial mass estimate (kg); None: the case's rhô(0)
-}
+#: Largest standard deviation whose square (a variance of ``P0``) is still finite.
+STD_MAX = math.sqrt(sys.float_info.max)
 #: Position std used when the first sample is missing (X̂1(0) = 0).
 P0_POS_MISSING = 1.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class KalmanOptions(OptionSet):
+    """Options common to the EKF and the UKF, with their defaults (``docs/tuning.md``)."""
+
+    q_pos: float = option(1e-8, min=0.0, unit="(m or rad)²/s",
+                          doc="White-noise intensity on each position rate.")
+    q_vel: float = option(3e-3, min=0.0, unit="(m/s² or rad/s²)² s",
+                          doc="White-noise acceleration intensity per axis.")
+    q_mass: float = option(1e-4, min=0.0, unit="kg²/s",
+                           doc="Random-walk intensity of the mass.")
+    r_floor: float = option(1e-8, min=0.0, min_inclusive=False, unit="(m or rad)²",
+                            doc="Floor of the measurement variance R_ii (noise-free cases).")
+    p0_pos: float | None = option(None, min=0.0, min_inclusive=False, max=STD_MAX,
+                                  unit="m or rad",
+                                  doc="Initial position std; None: the measurement std sqrt(R_ii).")
+    p0_vel: float = option(0.5, min=0.0, min_inclusive=False, max=STD_MAX, unit="m/s or rad/s",
+                           doc="Initial velocity std.")
+    p0_mass: float = option(1.0, min=0.0, min_inclusive=False, max=STD_MAX, unit="kg",
+                            doc="Initial mass std.")
+    mass0: float | None = mass0_option("Initial mass mean of z(0); None: the case's initial guess.")
 
 
 def process_noise(dt: float, q_pos: float, q_vel: float, q_mass: float) -> np.ndarray:
@@ -475,45 +499,43 @@ def covariance_error(code: int, x: np.ndarray, P: np.ndarray, who: str,
 
 
 class AugmentedKalmanFilter(Estimator):
-    """Common part of the EKF and the UKF on ``z = [X; M]`` (§5.3).
+    """Common part of the EKF and the UKF on ``z = [X; M]`` (model.md §5.3).
 
     Holds the validated tuning (``R``, ``Q``, ``P0``, ``mass0``), the kernel parameters and
     the reset/estimate logic. Subclasses build the filterpy object in :meth:`_make_filter`
-    and implement :meth:`update`.
+    and implement :meth:`update`, ending it with :meth:`_finish`.
 
-    ``R = diag(max(noise_power / dt, r_floor))`` (§5.3); ``Q`` is :func:`process_noise`;
-    ``P0 = diag(p0_pos², p0_vel², p0_mass²)`` with ``p0_pos`` defaulting to ``sqrt(R_ii)``
-    since ``X̂1(0) = y_0`` (§5.1). The mass mean is clipped into the admissible range after
-    every update; the model is evaluated at the clipped mass (:func:`augmented_rhs`).
+    ``R = diag(max(noise_power / dt, r_floor))`` (§5.3); ``Q`` is
+    :func:`process_noise`; ``P0 = diag(p0_pos², p0_vel², p0_mass²)``
+    with ``p0_pos`` defaulting to ``sqrt(R_ii)`` since ``X̂1(0) = y_0`` (§5.1). The mass mean
+    is clipped into the admissible range after every update; the model is evaluated at the
+    clipped mass (:func:`augmented_rhs`).
     """
+
+    Options: ClassVar[type[KalmanOptions]] = KalmanOptions
+    opts: KalmanOptions
 
     def __init__(self, setup: EstimatorSetup, **options: Any) -> None:
         super().__init__(setup, **options)
-        q_pos = self._option_float("q_pos", 0.0, strict=False)
-        q_vel = self._option_float("q_vel", 0.0, strict=False)
-        q_mass = self._option_float("q_mass", 0.0, strict=False)
-        r_floor = self._option_float("r_floor", 0.0)
-        self._p0_vel = self._option_float("p0_vel", 0.0)
-        self._p0_mass = self._option_float("p0_mass", 0.0)
-        r = np.maximum(setup.noise_power / setup.dt, r_floor)
+        o = self.opts
+        r = np.maximum(setup.noise_power / setup.dt, o.r_floor)
         self.R = np.diag(r)
-        if self.options["p0_pos"] is None:
-            self._p0_pos = np.sqrt(r)
-        else:
-            self._p0_pos = np.full(3, self._option_float("p0_pos", 0.0))
-        for key, std in (("p0_pos", self._p0_pos), ("p0_vel", self._p0_vel),
-                         ("p0_mass", self._p0_mass)):
-            if not np.all(np.isfinite(np.square(std))):
-                raise ValueError(f"option {key!r} of estimator {self.name!r} is too large: "
-                                 f"its square overflows, got {std!r}")
-        self.Q = process_noise(setup.dt, q_pos, q_vel, q_mass)
-        self._mass0 = initial_mass(self)
+        self._p0_pos = np.sqrt(r) if o.p0_pos is None else np.full(DIM_Y, o.p0_pos)
+        if not np.all(np.isfinite(np.square(self._p0_pos))):
+            raise OptionError(f"option 'p0_pos' of estimator {self.name!r} is None: the "
+                              f"measurement std sqrt(R_ii) = {self._p0_pos!r} squares to inf",
+                              key="p0_pos", value=None)
+        self._p0_vel = o.p0_vel
+        self._p0_mass = o.p0_mass
+        self.Q = process_noise(setup.dt, o.q_pos, o.q_vel, o.q_mass)
+        self._mass0 = initial_mass(o.mass0, setup)
         self._pa = augmented_params(setup.params)
         self._dt = float(setup.dt)
         self._lo, self._hi = self.mass_bounds
         self._kf = self._make_filter()
 
     def _make_filter(self) -> Any:
+        """A new filterpy filter with this estimator's ``Q`` and ``R``."""
         raise NotImplementedError
 
     @property
@@ -523,12 +545,12 @@ class AugmentedKalmanFilter(Estimator):
 
     def initial_covariance(self, usable: bool) -> np.ndarray:
         """``P0`` (7×7) of :class:`AugmentedKalmanFilter`; wide positions if ``y_0`` is missing."""
-        pos = self._p0_pos if usable else np.full(3, P0_POS_MISSING)
-        std = np.concatenate([pos, np.full(3, self._p0_vel), [self._p0_mass]])
+        pos = self._p0_pos if usable else np.full(DIM_Y, P0_POS_MISSING)
+        std = np.concatenate([pos, np.full(N_X - DIM_Y, self._p0_vel), [self._p0_mass]])
         return np.diag(std * std)
 
     def reset(self, y0: np.ndarray) -> Estimate:
-        """``ẑ(0) = [y_0; 0; mass0]`` (as the AHGO, §5.1) and ``P(0) = P0``."""
+        """``ẑ(0) = [y_0; 0; mass0]`` (as the AHGO, §5.1) and ``P(0) = P0``, a new filter."""
         self.nan_samples = 0
         y, ok = self._measurement(y0)
         self._kf = self._make_filter()
@@ -540,7 +562,17 @@ class AugmentedKalmanFilter(Estimator):
         return self._estimate()
 
     def _finish(self, t: float) -> Estimate:
-        """Clip the mass mean, check ``x`` and ``P`` (:func:`finish_step`), return the estimate."""
+        """The covariance guard after a step (:func:`finish_step`).
+
+        Sets the filter's posterior state ``x`` and covariance ``P`` (public attributes of
+        filterpy's filters, read by their next ``predict``) to the clipped mean and the
+        symmetrised covariance, and returns the estimate.
+
+        Raises
+        ------
+        CovarianceError
+            If ``x`` or ``P`` is not finite or ``P`` is not positive definite.
+        """
         kf = self._kf
         try:
             code, x, P, cov, state = finish_step(kf.x, kf.P, self._lo, self._hi)

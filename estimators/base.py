@@ -10,11 +10,14 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
+from estimators.options import NoOptions, OptionSet, option, with_options_section
 from plant import RobotParams
 from plant.kernels import all_finite
 
@@ -92,25 +95,37 @@ class EstimatorSetup:
 class Estimator(ABC):
     """Base class: a joint state-and-mass estimator driven by ``reset`` then ``update``.
 
-    Subclasses declare ``name`` and ``OPTIONS`` (option name -> default value); the registry
-    (:func:`estimators.make`) checks options against it. ``nan_samples`` counts the
-    measurements that were missing (NaN) and so were not used.
+    Subclasses declare ``name``, ``summary`` and ``Options``, a frozen dataclass of their
+    options (:class:`estimators.options.OptionSet`, fields made by
+    :func:`estimators.options.option`). From ``Options`` every subclass gets, when it is
+    defined, the read-only mapping ``OPTIONS`` (option name -> default) and an "Options"
+    section in its class docstring (before its Notes or References, if any). An instance
+    holds its validated options as ``opts``, an instance of ``Options``. ``nan_samples``
+    counts the measurements that were missing (NaN) and so were not used.
     """
 
     name: ClassVar[str] = ""
-    OPTIONS: ClassVar[dict[str, Any]] = {}
     #: One-line description shown by ``twsbr-bench list``.
     summary: ClassVar[str] = ""
+    #: The option declaration: a subclass of :class:`~estimators.options.OptionSet`.
+    Options: ClassVar[type[OptionSet]] = NoOptions
+    #: Option name -> default, derived from ``Options`` (do not declare it).
+    OPTIONS: ClassVar[Mapping[str, Any]] = MappingProxyType({})
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "OPTIONS" in cls.__dict__:
+            raise TypeError(f"{cls.__qualname__} declares OPTIONS: declare an Options "
+                            "dataclass instead (estimators.options), OPTIONS is derived")
+        if not (isinstance(cls.Options, type) and issubclass(cls.Options, OptionSet)):
+            raise TypeError(f"{cls.__qualname__}.Options must be an OptionSet dataclass")
+        cls.OPTIONS = MappingProxyType(cls.Options.defaults())
+        cls.__doc__ = with_options_section(cls.__dict__.get("__doc__"), cls.Options)
 
     def __init__(self, setup: EstimatorSetup, **options: Any) -> None:
         self.setup = setup
-        unknown = sorted(set(options) - set(self.OPTIONS))
-        if unknown:
-            raise ValueError(
-                f"unknown option(s) {unknown} for estimator {self.name!r}; "
-                f"valid options: {sorted(self.OPTIONS)}"
-            )
-        self.options: dict[str, Any] = {**self.OPTIONS, **options}
+        self.opts = self.Options.parse(options, owner=self.name,
+                                       limits=setup.params.to_dict())
         self.nan_samples = 0
 
     @abstractmethod
@@ -136,44 +151,25 @@ class Estimator(ABC):
         p = self.setup.params
         return float(p.mass_min), float(p.mass_max)
 
-    def _option_float(self, key: str, minimum: float | None = None, strict: bool = True) -> float:
-        """Return the option ``key`` as a finite float, checked against ``minimum`` (§5).
 
-        Parameters
-        ----------
-        key : str
-            The option name.
-        minimum : float, optional
-            Lower bound: the value must be ``> minimum`` (``strict``) or ``>= minimum``.
-        strict : bool
-            Whether the bound is strict.
+def mass0_option(doc: str) -> Any:
+    """Declare the option ``mass0``, common to the observers and the filters (§5.1, §5.3).
 
-        Raises
-        ------
-        ValueError
-            Naming the option, the estimator and the value, if the value is a boolean (a TOML
-            ``true`` is not a number here, although Python's ``float(True)`` is 1.0), not a
-            number, not finite, or out of bounds.
-        """
-        value = self.options[key]
-        if isinstance(value, (bool, np.bool_)):
-            raise ValueError(
-                f"option {key!r} of estimator {self.name!r} must be a number, "
-                f"got the boolean {value!r}"
-            )
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"option {key!r} of estimator {self.name!r} must be a number, got {value!r}"
-            ) from None
-        bad = not math.isfinite(value)
-        if minimum is not None:
-            bad = bad or (value <= minimum if strict else value < minimum)
-        if bad:
-            cmp = ">" if strict else ">="
-            bound = f" and {cmp} {minimum}" if minimum is not None else ""
-            raise ValueError(
-                f"option {key!r} of estimator {self.name!r} must be finite{bound}, got {value!r}"
-            )
-        return value
+    Default ``None`` (the case's initial guess), bounds the admissible mass range of §1.
+    A function, not a shared field, so that each option dataclass gets a field of its own;
+    ``doc`` is its one-line description there.
+    """
+    return option(None, min="mass_min", max="mass_max", unit="kg", doc=doc)
+
+
+def initial_mass(mass0: float | None, setup: EstimatorSetup) -> float:
+    """``rhô(0)``: the option ``mass0`` if given (already checked), else the case's guess (§5)."""
+    return float(setup.initial_mass) if mass0 is None else float(mass0)
+
+
+def initial_state(y0: np.ndarray, usable: bool) -> np.ndarray:
+    """``X̂(0) = [y_0; 0]`` (§5.1); zeros when the first sample is missing."""
+    x = np.zeros(6)
+    if usable:
+        x[:3] = y0
+    return x

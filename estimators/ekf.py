@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from estimators.augmented import (
     DIM_Z,
-    KALMAN_OPTIONS,
     AugmentedKalmanFilter,
     CovarianceError,
+    KalmanOptions,
     ekf_predict,
     measure,
     measure_jacobian,
@@ -45,16 +45,13 @@ class EKF(AugmentedKalmanFilter):
     Cholesky-factorisable), otherwise :class:`estimators.augmented.CovarianceError` is raised.
 
     Cost (``docs/performance.md``): filterpy's ``update`` is most of the compiled step; the
-    rest is two compiled calls and the :class:`~estimators.base.Estimate`.
-
-    Options (tuning in ``docs/tuning.md``): ``q_pos`` (1e-8), ``q_vel`` (3e-3), ``q_mass``
-    (1e-4), ``r_floor`` (1e-8), ``p0_pos`` (None: the measurement std), ``p0_vel`` (0.5),
-    ``p0_mass`` (1 kg), ``mass0`` (the case's ``rhô(0)``).
+    rest is two compiled calls and the :class:`~estimators.base.Estimate`. Tuning in
+    ``docs/tuning.md``.
     """
 
     name: ClassVar[str] = "ekf"
     summary: ClassVar[str] = "extended Kalman filter on [X; M] (§5.3), RK4 model, exact Jacobian"
-    OPTIONS: ClassVar[dict[str, Any]] = dict(KALMAN_OPTIONS)
+    Options: ClassVar[type[KalmanOptions]] = KalmanOptions
 
     def _make_filter(self) -> ExtendedKalmanFilter:
         kf = ExtendedKalmanFilter(dim_x=DIM_Z, dim_z=3)

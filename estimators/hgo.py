@@ -6,8 +6,16 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from estimators.base import _F64, Estimate, Estimator, EstimatorSetup, as_measurement
-from estimators.highgain import HIGH_GAIN_OPTIONS, high_gain_config, initial_mass, initial_state
+from estimators.base import (
+    _F64,
+    Estimate,
+    Estimator,
+    EstimatorSetup,
+    as_measurement,
+    initial_mass,
+    initial_state,
+)
+from estimators.highgain import HighGainOptions, high_gain_config
 from estimators.kernels import hgo_update, work_array
 from estimators.layouts import HGO_STATE, HGO_WORK
 from estimators.registry import register
@@ -15,25 +23,41 @@ from estimators.registry import register
 
 @register
 class HighGainObserver(Estimator):
-    r"""High-gain observer of §5.2: §5.1 without ``Λ``, ``S`` and adaptation.
+    r"""High-gain observer of model.md §5.2: §5.1 without ``Λ``, ``S`` and adaptation.
 
     .. math::
 
         \dot{\hat X} = A \hat X + \varphi_s(u, \hat X, \rho_0)
             + \theta \Delta_\theta^{-1} K (y - C \hat X)
 
-    The mass stays at ``rho_0 = mass0`` (the case's nominal, wrong, guess). Options as the
-    AHGO's without ``mu`` and ``S0``.
+    The classical high-gain observer [1]_ [2]_ with the mass held at
+    :math:`\rho_0 = \mathrm{mass0}` (the case's nominal, wrong, guess); :math:`\Delta_\theta`,
+    :math:`K` and the prolongation :math:`\varphi_s` as for the AHGO (§5.1). Each update is
+    one RK4 step over ``[t_{k-1}, t_k]`` with ``y_k`` and ``u_{k-1}`` held.
+
+    Parameters
+    ----------
+    setup : EstimatorSetup
+        Robot parameters, sample time, initial mass guess (§5).
+    **options
+        See the Options section: the AHGO's without ``mu`` and ``S0``.
+
+    References
+    ----------
+    .. [1] J.-P. Gauthier, I. Kupka, *Deterministic Observation Theory and Applications*,
+       Cambridge University Press, 2001.
+    .. [2] H. K. Khalil, *High-Gain Observers in Nonlinear Feedback Control*, SIAM, 2017.
     """
 
     name: ClassVar[str] = "hgo"
     summary: ClassVar[str] = "standard high-gain observer (§5.2), mass fixed at rhô(0)"
-    OPTIONS: ClassVar[dict[str, Any]] = dict(HIGH_GAIN_OPTIONS)
+    Options: ClassVar[type[HighGainOptions]] = HighGainOptions
+    opts: HighGainOptions
 
     def __init__(self, setup: EstimatorSetup, **options: Any) -> None:
         super().__init__(setup, **options)
-        self._cfg = high_gain_config(self)
-        self._mass = initial_mass(self)
+        self._cfg = high_gain_config(self.opts, setup.params)
+        self._mass = initial_mass(self.opts.mass0, setup)
         self._p = setup.params.as_array()
         self._w = work_array(HGO_STATE, self._cfg, self._p, setup.dt, self._mass)
 

@@ -2,51 +2,51 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from estimators.base import Estimator
+from estimators.base import mass0_option
 from estimators.layouts import HG_CONFIG
-
-#: Options common to the AHGO and the HGO, with their §5.1 defaults.
-HIGH_GAIN_OPTIONS: dict[str, float | None] = {
-    "theta": 10.0,  # high-gain parameter θ
-    "K1": 2.0,  # K = [K1 I; K2 I], A - K C Hurwitz (double pole at -1 for 2, 1)
-    "K2": 1.0,
-    "psi_sat": 0.6,  # prolongation: pitch saturated to ± psi_sat (rad)
-    "vel_sat": 5.0,  # prolongation: velocities saturated to ± vel_sat
-    "mass0": None,  # initial mass estimate (kg); None: the case's rhô(0)
-}
+from estimators.options import OptionSet, option
+from plant.params import RobotParams
 
 
-def high_gain_config(est: Estimator, mu: float = 1.0) -> np.ndarray:
-    """Validate the options of ``est`` and pack them as :data:`~estimators.layouts.HG_CONFIG`."""
-    theta = est._option_float("theta", 0.0)
-    k1 = est._option_float("K1", 0.0)
-    k2 = est._option_float("K2", 0.0)
-    psi_sat = est._option_float("psi_sat", 0.0)
-    vel_sat = est._option_float("vel_sat", 0.0)
-    lo, hi = est.mass_bounds
-    return HG_CONFIG.pack(theta=theta, mu=mu, K1=k1, K2=k2, psi_sat=psi_sat, vel_sat=vel_sat,
-                          mass_min=lo, mass_max=hi)
+@dataclass(frozen=True, kw_only=True)
+class HighGainOptions(OptionSet):
+    """Options common to the AHGO and the HGO, with their §5.1 defaults."""
+
+    theta: float = option(10.0, min=0.0, min_inclusive=False,
+                          doc="High-gain parameter θ: the speed of the observer (§5.1).")
+    K1: float = option(2.0, min=0.0, min_inclusive=False,
+                       doc="Gain K1 of K = [K1 I; K2 I]; 2 and 1 put the poles of A - K C at -1.")
+    K2: float = option(1.0, min=0.0, min_inclusive=False,
+                       doc="Gain K2 of K = [K1 I; K2 I] (§5.1).")
+    psi_sat: float = option(0.6, min=0.0, min_inclusive=False, unit="rad",
+                            doc="Pitch saturation ± psi_sat of the Lipschitz prolongation phi_s.")
+    vel_sat: float = option(5.0, min=0.0, min_inclusive=False, unit="m/s or rad/s",
+                            doc="Velocity saturation ± vel_sat of the prolongation phi_s.")
+    mass0: float | None = mass0_option(
+        "Initial mass estimate rhô(0), the HGO's fixed mass; None: the case's initial guess.")
 
 
-def initial_mass(est: Estimator) -> float:
-    """``mass0`` if given, else the case's initial guess; checked against the admissible range."""
-    mass0 = est.options.get("mass0")
-    if mass0 is None:
-        return float(est.setup.initial_mass)
-    value = est._option_float("mass0", 0.0)
-    lo, hi = est.mass_bounds
-    if not lo <= value <= hi:
-        raise ValueError(
-            f"option 'mass0' of estimator {est.name!r} must be in [{lo}, {hi}] kg, got {value!r}"
-        )
-    return value
+def high_gain_config(opts: HighGainOptions, params: RobotParams, mu: float = 1.0) -> np.ndarray:
+    """Pack the validated ``opts`` as :data:`~estimators.layouts.HG_CONFIG` for the kernels.
 
+    Parameters
+    ----------
+    opts : HighGainOptions
+        The observer's options.
+    params : RobotParams
+        Their admissible mass range ``[mass_min, mass_max]`` (§1) closes the array.
+    mu : float
+        Forgetting factor of ``S`` (the AHGO's; unused by the HGO).
 
-def initial_state(y0: np.ndarray, usable: bool) -> np.ndarray:
-    """``X̂(0) = [y_0; 0]`` (§5.1); zeros when the first sample is missing."""
-    x = np.zeros(6)
-    if usable:
-        x[:3] = y0
-    return x
+    Returns
+    -------
+    ndarray, shape (8,)
+        ``[theta, mu, K1, K2, psi_sat, vel_sat, mass_min, mass_max]``.
+    """
+    return HG_CONFIG.pack(theta=opts.theta, mu=mu, K1=opts.K1, K2=opts.K2,
+                          psi_sat=opts.psi_sat, vel_sat=opts.vel_sat,
+                          mass_min=float(params.mass_min), mass_max=float(params.mass_max))

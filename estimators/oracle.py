@@ -22,7 +22,6 @@ class Oracle(Estimator):
 
     name: ClassVar[str] = "oracle"
     summary: ClassVar[str] = "true state and true mass (§5.4), reference row"
-    OPTIONS: ClassVar[dict[str, Any]] = {}
 
     def __init__(self, setup: EstimatorSetup, **options: Any) -> None:
         super().__init__(setup, **options)

@@ -1,10 +1,12 @@
-"""Registry of estimators by name: ``make``, ``names``, ``describe``."""
+"""Registry of estimators by name: ``make``, ``names``, ``describe``, ``option_specs``."""
 
 from __future__ import annotations
 
 from typing import Any
 
 from estimators.base import Estimator, EstimatorSetup
+from estimators.options import OptionSpec
+from plant.errors import OptionError
 
 _REGISTRY: dict[str, type[Estimator]] = {}
 
@@ -25,11 +27,27 @@ def names() -> list[str]:
 
 
 def get(name: str) -> type[Estimator]:
-    """Return the class registered as ``name``; unknown names list the valid ones."""
+    """Return the class registered as ``name``.
+
+    Raises
+    ------
+    plant.errors.OptionError
+        For an unknown name; the message lists the valid ones.
+    """
     try:
         return _REGISTRY[name]
     except KeyError:
-        raise ValueError(f"unknown estimator {name!r}; valid names: {names()}") from None
+        raise OptionError(f"unknown estimator {name!r}; valid names: {names()}", key=name,
+                          value=name) from None
+
+
+def option_specs(name: str) -> dict[str, OptionSpec]:
+    """Option name -> :class:`~estimators.options.OptionSpec` of the estimator ``name``.
+
+    In declaration order; each record holds the default, the bounds, the unit and the doc
+    line (model.md §5). A new dict: changing it changes nothing.
+    """
+    return get(name).Options.specs()
 
 
 def describe() -> dict[str, dict[str, Any]]:
@@ -39,6 +57,6 @@ def describe() -> dict[str, dict[str, Any]]:
 
 
 def make(name: str, setup: EstimatorSetup | None = None, **options: Any) -> Estimator:
-    """Build the estimator ``name`` for ``setup`` with ``options`` (checked against its list)."""
+    """Build the estimator ``name`` for ``setup`` with ``options`` (checked by its ``Options``)."""
     cls = get(name)
     return cls(setup if setup is not None else EstimatorSetup(), **options)

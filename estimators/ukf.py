@@ -26,6 +26,7 @@ with the same numpy operations as filterpy's defaults.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -34,16 +35,18 @@ from filterpy.kalman import unscented_transform as filterpy_unscented_transform
 
 from estimators.augmented import (
     DIM_Z,
-    KALMAN_OPTIONS,
     AugmentedKalmanFilter,
     CovarianceError,
+    KalmanOptions,
     measure,
     ukf_fx,
     ukf_fx_sigmas,
 )
-from estimators.base import Estimate, EstimatorSetup
+from estimators.base import Estimate
+from estimators.options import option
 from estimators.registry import register
 from plant._jit import jit
+from plant.errors import OptionError
 
 
 # --------------------------------------------------------------------------------------------
@@ -243,6 +246,32 @@ class CompiledUnscentedKalmanFilter(UnscentedKalmanFilter):
 # --------------------------------------------------------------------------------------------
 # the estimator
 # --------------------------------------------------------------------------------------------
+@dataclass(frozen=True, kw_only=True)
+class UKFOptions(KalmanOptions):
+    """Options of the UKF: those of the EKF, then the sigma-point parameters."""
+
+    alpha: float = option(0.1, min=0.0, min_inclusive=False,
+                          doc="Spread α of the Merwe scaled sigma points around the mean.")
+    beta: float = option(2.0, min=0.0,
+                         doc="Prior-knowledge parameter β of the weights (2: optimal if Gaussian).")
+    kappa: float = option(0.0, min=-float(DIM_Z), min_inclusive=False,
+                          doc="Secondary scaling κ; n + κ > 0 with n = 7 states.")
+
+    def check_together(self, owner: str) -> None:
+        """``λ + n = α² (n + κ)``, as filterpy computes it, must be > 0 (finite weights).
+
+        With ``α² (n + κ)`` below the round-off of ``n`` filterpy's
+        ``λ + n = (α² (n + κ) - n) + n`` is 0 and its weights divide by it.
+        """
+        lambda_ = self.alpha**2 * (DIM_Z + self.kappa) - DIM_Z  # as in filterpy
+        if not lambda_ + DIM_Z > 0.0:
+            raise OptionError(
+                f"options 'alpha' and 'kappa' of estimator {owner!r} together give "
+                f"λ + n = α² (n + κ) = {lambda_ + DIM_Z!r} in floating point, which must be > 0; "
+                f"got alpha = {self.alpha!r}, kappa = {self.kappa!r}", key="alpha",
+                value=self.alpha)
+
+
 @register
 class UKF(AugmentedKalmanFilter):
     r"""Joint state-and-mass UKF by state augmentation, ``z = [X; M]`` (§5.3).
@@ -263,35 +292,17 @@ class UKF(AugmentedKalmanFilter):
     Cholesky factorisation of the sigma points (``numpy.linalg.LinAlgError``), a non-finite
     value or a non-positive-definite ``P`` raise :class:`estimators.augmented.CovarianceError`.
 
-    Options: those of the EKF (``docs/tuning.md``) plus the sigma-point parameters
-    ``alpha`` (0.1), ``beta`` (2), ``kappa`` (0).
+    Options: those of the EKF (``docs/tuning.md``) plus the sigma-point parameters.
     """
 
     name: ClassVar[str] = "ukf"
     summary: ClassVar[str] = "unscented Kalman filter on [X; M] (§5.3), Merwe scaled sigma points"
-    OPTIONS: ClassVar[dict[str, Any]] = {**KALMAN_OPTIONS, "alpha": 0.1, "beta": 2.0,
-                                         "kappa": 0.0}
-
-    def __init__(self, setup: EstimatorSetup, **options: Any) -> None:
-        self._sigma: tuple[float, float, float] | None = None
-        super().__init__(setup, **options)
-
-    def _sigma_params(self) -> tuple[float, float, float]:
-        if self._sigma is None:
-            alpha = self._option_float("alpha", 0.0)
-            beta = self._option_float("beta", 0.0, strict=False)
-            kappa = self._option_float("kappa")
-            if DIM_Z + kappa <= 0:
-                raise ValueError(
-                    f"option 'kappa' of estimator {self.name!r} must be > {-DIM_Z}, "
-                    f"got {kappa!r}"
-                )
-            self._sigma = (alpha, beta, kappa)
-        return self._sigma
+    Options: ClassVar[type[UKFOptions]] = UKFOptions
+    opts: UKFOptions
 
     def _make_filter(self) -> UnscentedKalmanFilter:
-        alpha, beta, kappa = self._sigma_params()
-        points = CompiledSigmaPoints(DIM_Z, alpha=alpha, beta=beta, kappa=kappa)
+        o = self.opts
+        points = CompiledSigmaPoints(DIM_Z, alpha=o.alpha, beta=o.beta, kappa=o.kappa)
         kf = CompiledUnscentedKalmanFilter(dim_x=DIM_Z, dim_z=3, dt=self.setup.dt, hx=measure,
                                            fx=ukf_fx, points=points, fx_sigmas=ukf_fx_sigmas)
         kf.Q = self.Q.copy()

@@ -45,6 +45,7 @@ from estimators.ukf import (
 )
 from plant import RobotParams, Simulator
 from plant._jit import PURE_PYTHON
+from plant.errors import OptionError
 from plant.kernels import rk4_plant
 
 FILTERS = ("ekf", "ukf")
@@ -176,13 +177,29 @@ def test_registered_with_options():
 @pytest.mark.parametrize("bad", [{"q_vel": -1.0}, {"r_floor": 0.0}, {"p0_mass": "x"},
                                  {"mass0": 2.0}, {"nope": 1.0}])
 def test_invalid_options_are_rejected(name, bad):
-    with pytest.raises(ValueError, match=next(iter(bad))):
+    with pytest.raises(OptionError, match=next(iter(bad))):
         estimators.make(name, EstimatorSetup(), **bad)
 
 
 def test_ukf_kappa_must_keep_sigma_spread_positive():
-    with pytest.raises(ValueError, match="kappa"):
+    with pytest.raises(OptionError, match=r"'kappa'.*> -7.0.*-7.0"):
         estimators.make("ukf", EstimatorSetup(), kappa=-7.0)
+    assert estimators.make("ukf", EstimatorSetup(), kappa=-6.5).kf.points_fn.kappa == -6.5
+    # alpha² (7 + kappa) below the round-off of 7: filterpy's lambda + n would be 0
+    with pytest.raises(OptionError, match=r"'alpha' and 'kappa'.*together.*1e-09"):
+        estimators.make("ukf", EstimatorSetup(), alpha=1e-9)
+    estimators.make("ukf", EstimatorSetup(), alpha=1e-7)
+
+
+@pytest.mark.parametrize("name", FILTERS)
+@pytest.mark.parametrize("key", ["p0_pos", "p0_vel", "p0_mass"])
+def test_initial_std_whose_square_overflows_is_rejected(name, key):
+    from estimators.augmented import STD_MAX
+
+    assert np.isfinite(np.square(STD_MAX))
+    estimators.make(name, EstimatorSetup(), **{key: STD_MAX})
+    with pytest.raises(OptionError, match=key):
+        estimators.make(name, EstimatorSetup(), **{key: np.nextafter(STD_MAX, np.inf)})
 
 
 @pytest.mark.parametrize("name", FILTERS)
@@ -448,8 +465,8 @@ class _ReferenceEKF(EKF):
 
 class _ReferenceUKF(UKF):
     def _make_filter(self):
-        alpha, beta, kappa = self._sigma_params()
-        points = MerweScaledSigmaPoints(DIM_Z, alpha=alpha, beta=beta, kappa=kappa)
+        o = self.opts
+        points = MerweScaledSigmaPoints(DIM_Z, alpha=o.alpha, beta=o.beta, kappa=o.kappa)
         kf = UnscentedKalmanFilter(dim_x=DIM_Z, dim_z=3, dt=self.setup.dt, hx=measure,
                                    fx=ukf_fx, points=points)
         kf.Q, kf.R = self.Q.copy(), self.R.copy()
