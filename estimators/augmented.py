@@ -1,8 +1,9 @@
-r"""Augmented-state process model of the EKF and UKF baselines, and what they share (§5.3).
+r"""Augmented-state process and measurement model of the EKF and UKF baselines (§5.3).
 
-The augmented state is ``z = [X; M] = [x, psi, delta, x', psi', delta', M]`` (7). Its
-continuous model is §2 with zero disturbance (the filters do not know ``d``) and a constant
-mass, ``M' = 0`` (the random walk lives in ``Q`` only):
+The augmented state is ``z = [X; M] = [x, psi, delta, x', psi', delta', M]`` (7,
+:data:`estimators.layouts.AUG_STATE`). Its continuous model is §2 with zero disturbance (the
+filters do not know ``d``) and a constant mass, ``M' = 0`` (the random walk lives in ``Q``
+only):
 
 .. math::
 
@@ -23,56 +24,32 @@ exact derivative of that RK4 step, obtained by propagating the continuous Jacobi
 where ``z_i`` are the stage arguments. ``A`` itself is analytic: the derivatives of
 ``F, G`` with respect to ``psi`` and the velocities are written out in :func:`fg_jacobian`
 (derived by hand from §2), those with respect to ``M`` come from
-:func:`plant.kernels.fg_dmass`.
+:func:`plant.kernels.fg_dmass`. The measurement model is ``h(z) = z[0:3]``
+(:func:`measure`, Jacobian :func:`measure_jacobian`); the discrete process noise is
+:func:`process_noise`.
 
 All kernels are numba-compatible and compiled by :func:`plant._jit.jit` (plain Python when
-``TWSBR_PURE_PYTHON=1``). Their parameter argument ``pa`` is :func:`augmented_params`: the
-ten §1 parameters of :meth:`plant.params.RobotParams.as_array` followed by the admissible
-mass range ``[mass_min, mass_max]`` (12 values).
-
-The kernels also cover the filterpy hooks and the per-step bookkeeping of both filters:
-:func:`ukf_fx_sigmas` (the RK4 step of every sigma point in one call), :func:`measure` and
-:func:`measure_jacobian` (filterpy's ``Hx`` / ``HJacobian`` / ``hx``), :func:`state_is_finite`
-and :func:`finish_step`, the covariance guard run after every step (mass clipping, symmetrised
-``P``, Cholesky check).
-
-The Python part of the module holds what the two filters share: the options
-(:class:`KalmanOptions`), the noise matrices, the guard's error messages
-(:func:`covariance_error`) and the reset/estimate logic (§5.3; values and reasoning in
-``docs/tuning.md``, timings in ``docs/performance.md``).
+``TWSBR_PURE_PYTHON=1``). Their parameter argument ``pa`` is :func:`augmented_params`
+(:data:`estimators.layouts.AUG_PARAMS`): the ten §1 parameters of
+:meth:`plant.params.RobotParams.as_array` followed by the admissible mass range
+``[mass_min, mass_max]`` (12 values).
 """
 
 from __future__ import annotations
 
-import math
-import sys
-from dataclasses import dataclass
-from typing import Any, ClassVar
-
 import numpy as np
 
-from estimators.base import (
-    Estimate,
-    Estimator,
-    EstimatorSetup,
-    initial_mass,
-    initial_state,
-    mass0_option,
-)
-from estimators.layouts import AUG_PARAMS, DIM_Z, MASS, N_X, PA_MASS_MAX, PA_MASS_MIN
-from estimators.options import OptionSet, option
+from estimators.layouts import AUG_PARAMS, DIM_Z, MASS, PA_MASS_MAX, PA_MASS_MIN
 from plant._jit import jit
-from plant.errors import OptionError
 from plant.kernels import fg, fg_dmass, inertias
 from plant.params import D_, G_, L_, M_L, R_, RobotParams
 
+__all__ = ["DIM_Z", "MASS", "augmented_params", "augmented_rhs", "augmented_rhs_jacobian",
+           "augmented_rk4", "augmented_rk4_jacobian", "augmented_rk4_with_jacobian",
+           "fg_jacobian", "measure", "measure_jacobian", "process_noise"]
+
 #: Number of measured coordinates, ``y = [x, psi, delta]`` (§2).
 DIM_Y = 3
-
-
-
-class CovarianceError(ArithmeticError):
-    """The filter's covariance or state stopped being finite / symmetric positive definite."""
 
 
 def augmented_params(params: RobotParams) -> np.ndarray:
@@ -278,57 +255,6 @@ def augmented_rk4_jacobian(z, u, pa, dt):
 
 
 @jit
-def ekf_predict(x, P, u, pa, dt, Q):
-    """EKF time update (§5.3): ``x⁻ = RK4(x, u)``, ``P⁻ = Phi P Phiᵀ + Q``.
-
-    Returns
-    -------
-    x_prior : ndarray, shape (7,)
-    P_prior : ndarray, shape (7, 7)
-    Phi : ndarray, shape (7, 7)
-        The step's Jacobian at ``x``.
-    """
-    xn, Phi = augmented_rk4_with_jacobian(x, u, pa, dt)
-    Pn = Phi @ P @ Phi.T + Q
-    return xn, Pn, Phi
-
-
-@jit
-def ukf_fx(z, dt, u, pa):
-    """UKF process model with filterpy's signature ``fx(x, dt, **fx_args)`` (§5.3)."""
-    return augmented_rk4(z, u, pa, dt)
-
-
-@jit
-def ukf_fx_sigmas(sigmas, dt, u, pa):
-    """:func:`ukf_fx` applied to every sigma point in one call (§5.3).
-
-    The work of filterpy's ``UnscentedKalmanFilter.compute_process_sigmas`` loop
-    (``sigmas_f[i] = fx(sigmas[i], dt, **fx_args)``), with the same RK4 step per row.
-
-    Parameters
-    ----------
-    sigmas : ndarray, shape (n_sigma, 7)
-        Sigma points of ``z = [X; M]`` at ``t_{k-1}``, one per row.
-    dt : float
-        Step (s).
-    u : ndarray, shape (2,)
-        ``u_{k-1}``, held over the step.
-    pa : ndarray, shape (12,)
-        :func:`augmented_params`.
-
-    Returns
-    -------
-    ndarray, shape (n_sigma, 7)
-        ``augmented_rk4(sigmas[i], u, pa, dt)`` in row ``i``.
-    """
-    out = np.empty((sigmas.shape[0], sigmas.shape[1]))
-    for i in range(sigmas.shape[0]):
-        out[i] = augmented_rk4(sigmas[i], u, pa, dt)
-    return out
-
-
-@jit
 def measure(z):
     """Measurement model ``h(z) = z[0:3] = [x, psi, delta]`` (§2, §5.3)."""
     return z[:DIM_Y].copy()
@@ -342,95 +268,6 @@ def measure_jacobian(z):
     H[1, 1] = 1.0
     H[2, 2] = 1.0
     return H
-
-
-@jit
-def state_is_finite(x, P):
-    """True when every entry of the state ``x`` (1-D) and of the covariance ``P`` is finite."""
-    return np.all(np.isfinite(x)) and np.all(np.isfinite(P))
-
-
-@jit
-def finish_step(x, P, lo, hi):
-    """End of a filter step (§5.3): clip the mass mean, check and symmetrise ``P``.
-
-    The mass mean ``x[MASS]`` is clipped into ``[lo, hi]`` when it is finite; then ``x`` and
-    ``P`` must be finite and ``P_s = (P + Pᵀ) / 2`` must be positive definite, which is
-    checked by a Cholesky factorisation (``numpy.linalg.cholesky``; its
-    ``numpy.linalg.LinAlgError`` is not caught here).
-
-    Parameters
-    ----------
-    x : ndarray, shape (7,)
-        State estimate after the update (or the prediction alone).
-    P : ndarray, shape (7, 7)
-        Its covariance.
-    lo, hi : float
-        Admissible mass range of §1.
-
-    Returns
-    -------
-    code : int
-        0 when all is well, 1 if the clipped ``x`` has a non-finite entry, 2 if ``P`` has one
-        (the Cholesky check is then skipped).
-    x_clipped : ndarray, shape (7,)
-        A copy of ``x`` with the mass clipped.
-    P_sym : ndarray, shape (7, 7)
-        ``(P + Pᵀ) / 2``.
-    P_copy : ndarray, shape (7, 7)
-        A copy of ``P_sym`` (for the :class:`~estimators.base.Estimate`).
-    state : ndarray, shape (6,)
-        A copy of ``x_clipped[:6]``.
-
-    Raises
-    ------
-    numpy.linalg.LinAlgError
-        If ``code`` would be 0 but ``P_sym`` is not positive definite.
-    """
-    xo = x.copy()
-    m = xo[MASS]
-    if math.isfinite(m):
-        xo[MASS] = min(max(m, lo), hi)
-    Ps = 0.5 * (P + P.T)
-    code = 0
-    if not np.all(np.isfinite(xo)):
-        code = 1
-    elif not np.all(np.isfinite(P)):
-        code = 2
-    else:
-        np.linalg.cholesky(Ps)
-    return code, xo, Ps, Ps.copy(), xo[:N_X].copy()
-
-
-# --------------------------------------------------------------------------------------------
-# what the two filters share (Python)
-# --------------------------------------------------------------------------------------------
-#: Largest standard deviation whose square (a variance of ``P0``) is still finite.
-STD_MAX = math.sqrt(sys.float_info.max)
-#: Position std used when the first sample is missing (X̂1(0) = 0).
-P0_POS_MISSING = 1.0
-
-
-@dataclass(frozen=True, kw_only=True)
-class KalmanOptions(OptionSet):
-    """Options common to the EKF and the UKF, with their defaults (``docs/tuning.md``)."""
-
-    q_pos: float = option(1e-8, min=0.0, unit="(m or rad)²/s",
-                          doc="White-noise intensity on each position rate.")
-    q_vel: float = option(3e-3, min=0.0, unit="(m/s² or rad/s²)² s",
-                          doc="White-noise acceleration intensity per axis.")
-    q_mass: float = option(1e-4, min=0.0, unit="kg²/s",
-                           doc="Random-walk intensity of the mass.")
-    r_floor: float = option(1e-8, min=0.0, min_inclusive=False, unit="(m or rad)²",
-                            doc="Floor of the measurement variance R_ii (noise-free cases).")
-    p0_pos: float | None = option(None, min=0.0, min_inclusive=False, max=STD_MAX,
-                                  unit="m or rad",
-                                  doc="Initial position std; None: the measurement std sqrt(R_ii).")
-    p0_vel: float = option(0.5, min=0.0, min_inclusive=False, max=STD_MAX, unit="m/s or rad/s",
-                           doc="Initial velocity std.")
-    p0_mass: float = option(1.0, min=0.0, min_inclusive=False, max=STD_MAX, unit="kg",
-                            doc="Initial mass std.")
-    mass0: float | None = mass0_option("Initial mass mean of z(0); None: the case's initial guess.")
 
 
 def process_noise(dt: float, q_pos: float, q_vel: float, q_mass: float) -> np.ndarray:
@@ -460,131 +297,3 @@ def process_noise(dt: float, q_pos: float, q_vel: float, q_mass: float) -> np.nd
         Q[v, v] = q_vel * dt
     Q[MASS, MASS] = q_mass * dt
     return Q
-
-
-def covariance_error(code: int, x: np.ndarray, P: np.ndarray, who: str,
-                     t: float) -> CovarianceError:
-    """The :class:`CovarianceError` of a failed :func:`finish_step` (§5.3).
-
-    Parameters
-    ----------
-    code : int
-        :func:`finish_step`'s code: 1 non-finite state, 2 non-finite covariance, any other value
-        a failed Cholesky factorisation of the symmetrised ``P``.
-    x : ndarray, shape (7,)
-        The (clipped) state estimate.
-    P : ndarray, shape (7, 7)
-        The covariance, symmetrised or not.
-    who : str
-        Filter name for the message.
-    t : float
-        Time of the step (s), for the message.
-
-    Returns
-    -------
-    CovarianceError
-        To be raised by the caller.
-    """
-    if code == 1:
-        return CovarianceError(f"{who}: non-finite state estimate at t = {t:.4f} s: {x}")
-    if code == 2:
-        return CovarianceError(f"{who}: non-finite covariance at t = {t:.4f} s")
-    P = np.asarray(P, dtype=np.float64)
-    eig = np.linalg.eigvalsh(0.5 * (P + P.T))
-    return CovarianceError(
-        f"{who}: covariance is not positive definite at t = {t:.4f} s "
-        f"(Cholesky failed; smallest eigenvalue {eig[0]:.3e}): the filter diverged or "
-        f"is mistuned"
-    )
-
-
-class AugmentedKalmanFilter(Estimator):
-    """Common part of the EKF and the UKF on ``z = [X; M]`` (model.md §5.3).
-
-    Holds the validated tuning (``R``, ``Q``, ``P0``, ``mass0``), the kernel parameters and
-    the reset/estimate logic. Subclasses build the filterpy object in :meth:`_make_filter`
-    and implement :meth:`update`, ending it with :meth:`_finish`.
-
-    ``R = diag(max(noise_power / dt, r_floor))`` (§5.3); ``Q`` is
-    :func:`process_noise`; ``P0 = diag(p0_pos², p0_vel², p0_mass²)``
-    with ``p0_pos`` defaulting to ``sqrt(R_ii)`` since ``X̂1(0) = y_0`` (§5.1). The mass mean
-    is clipped into the admissible range after every update; the model is evaluated at the
-    clipped mass (:func:`augmented_rhs`).
-    """
-
-    Options: ClassVar[type[KalmanOptions]] = KalmanOptions
-    opts: KalmanOptions
-
-    def __init__(self, setup: EstimatorSetup, **options: Any) -> None:
-        super().__init__(setup, **options)
-        o = self.opts
-        r = np.maximum(setup.noise_power / setup.dt, o.r_floor)
-        self.R = np.diag(r)
-        self._p0_pos = np.sqrt(r) if o.p0_pos is None else np.full(DIM_Y, o.p0_pos)
-        if not np.all(np.isfinite(np.square(self._p0_pos))):
-            raise OptionError(f"option 'p0_pos' of estimator {self.name!r} is None: the "
-                              f"measurement std sqrt(R_ii) = {self._p0_pos!r} squares to inf",
-                              key="p0_pos", value=None)
-        self._p0_vel = o.p0_vel
-        self._p0_mass = o.p0_mass
-        self.Q = process_noise(setup.dt, o.q_pos, o.q_vel, o.q_mass)
-        self._mass0 = initial_mass(o.mass0, setup)
-        self._pa = augmented_params(setup.params)
-        self._dt = float(setup.dt)
-        self._lo, self._hi = self.mass_bounds
-        self._kf = self._make_filter()
-
-    def _make_filter(self) -> Any:
-        """A new filterpy filter with this estimator's ``Q`` and ``R``."""
-        raise NotImplementedError
-
-    @property
-    def kf(self) -> Any:
-        """The underlying filterpy filter (for inspection and tests)."""
-        return self._kf
-
-    def initial_covariance(self, usable: bool) -> np.ndarray:
-        """``P0`` (7×7) of :class:`AugmentedKalmanFilter`; wide positions if ``y_0`` is missing."""
-        pos = self._p0_pos if usable else np.full(DIM_Y, P0_POS_MISSING)
-        std = np.concatenate([pos, np.full(N_X - DIM_Y, self._p0_vel), [self._p0_mass]])
-        return np.diag(std * std)
-
-    def reset(self, y0: np.ndarray) -> Estimate:
-        """``ẑ(0) = [y_0; 0; mass0]`` (as the AHGO, §5.1) and ``P(0) = P0``, a new filter."""
-        self.nan_samples = 0
-        y, ok = self._measurement(y0)
-        self._kf = self._make_filter()
-        x = np.empty(DIM_Z)
-        x[:N_X] = initial_state(y, ok)
-        x[MASS] = self._mass0
-        self._kf.x = x
-        self._kf.P = self.initial_covariance(ok)
-        return self._estimate()
-
-    def _finish(self, t: float) -> Estimate:
-        """The covariance guard after a step (:func:`finish_step`).
-
-        Sets the filter's posterior state ``x`` and covariance ``P`` (public attributes of
-        filterpy's filters, read by their next ``predict``) to the clipped mean and the
-        symmetrised covariance, and returns the estimate.
-
-        Raises
-        ------
-        CovarianceError
-            If ``x`` or ``P`` is not finite or ``P`` is not positive definite.
-        """
-        kf = self._kf
-        try:
-            code, x, P, cov, state = finish_step(kf.x, kf.P, self._lo, self._hi)
-        except np.linalg.LinAlgError:
-            raise covariance_error(3, kf.x, kf.P, self.name, t) from None
-        if code:
-            raise covariance_error(code, x, P, self.name, t)
-        kf.x = x
-        kf.P = P
-        return Estimate(state, float(x[MASS]), cov)
-
-    def _estimate(self) -> Estimate:
-        x = self._kf.x
-        return Estimate(state=x[:N_X].copy(), mass=float(x[MASS]),
-                        covariance=np.array(self._kf.P, dtype=np.float64, copy=True))

@@ -24,7 +24,8 @@ SEED = 3
 RTOL = 1e-9
 #: Modules whose kernels must be plain functions on the pure path and compiled otherwise.
 KERNEL_MODULES = ("plant.kernels", "plant.sim_buffer", "estimators.kernels", "estimators.augmented",
-                  "estimators.ukf", "benchmarks.controller")
+                  "estimators.guard", "estimators.ekf", "estimators.ukf_hooks",
+                  "benchmarks.controller")
 KEY_KERNELS = ("plant.kernels.fg", "plant.kernels.rk4_plant", "plant.sim_buffer.sim_step",
                "plant.kernels.all_finite", "estimators.kernels.ahgo_step",
                "estimators.kernels.ahgo_update", "estimators.kernels.hgo_update",

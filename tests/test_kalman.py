@@ -14,39 +14,42 @@ from filterpy.kalman import (
 import estimators
 import estimators.augmented as augmented_module
 import estimators.ekf as ekf_module
+import estimators.guard as guard_module
+import estimators.kalman as kalman_module
 import estimators.ukf as ukf_module
+import estimators.ukf_hooks as ukf_hooks_module
 from benchmarks.cases import get_case
 from benchmarks.runner import EstimatorSpec, simulate
 from estimators.augmented import (
     DIM_Z,
     MASS,
-    CovarianceError,
     augmented_params,
     augmented_rhs,
     augmented_rhs_jacobian,
     augmented_rk4,
     augmented_rk4_jacobian,
-    finish_step,
     measure,
     measure_jacobian,
     process_noise,
-    ukf_fx,
-    ukf_fx_sigmas,
 )
 from estimators.base import Estimate, EstimatorSetup
-from estimators.ekf import EKF
-from estimators.ukf import (
-    UKF,
+from estimators.ekf import EKF, RK4ExtendedKalmanFilter
+from estimators.guard import CovarianceError, finish_step
+from estimators.ukf import UKF
+from estimators.ukf_hooks import (
     CompiledSigmaPoints,
     CompiledUnscentedKalmanFilter,
     compiled_unscented_transform,
     cross_variance_kernel,
     inverse_kernel,
+    ukf_fx,
+    ukf_fx_sigmas,
 )
 from plant import RobotParams, Simulator
 from plant._jit import PURE_PYTHON
 from plant.errors import OptionError
 from plant.kernels import rk4_plant
+from plant.numdiff import jacobian
 
 FILTERS = ("ekf", "ukf")
 DT = 1e-3
@@ -59,36 +62,35 @@ STATES = [
 ]
 
 
-def _central(fun, z, h0):
-    out = np.empty((len(fun(z)), len(z)))
-    for j in range(len(z)):
-        h = h0 * max(1.0, abs(z[j]))
-        e = np.zeros(len(z))
-        e[j] = h
-        out[:, j] = (fun(z + e) - fun(z - e)) / (2.0 * h)
-    return out
-
-
 @pytest.fixture(scope="module")
 def pa() -> np.ndarray:
     return augmented_params(RobotParams())
 
 
 # --- kernels -----------------------------------------------------------------------------------
+#: Initial step and stopping tolerance of the numerical Jacobians (plant.numdiff.jacobian):
+#: scipy refines from 2e-2 (well inside the distance 0.3 kg of STATES' masses to the clip at
+#: mass_min) until successive estimates agree to 1e-12; its error is then ~1e-10 on A and
+#: ~5e-11 on the RK4 step's Jacobian, so the tolerances below are 100x tighter in rtol than
+#: those of the former hand-written central differences (rtol 1e-6, atol 1e-7 and 1e-10).
+FD_STEP = 2e-2
+FD_RTOL = 1e-12
+
+
 @pytest.mark.parametrize("z, u", STATES)
 def test_continuous_jacobian_matches_central_differences(pa, z, u):
     A = augmented_rhs_jacobian(z, u, pa)
-    A_fd = _central(lambda v: augmented_rhs(v, u, pa), z, 1e-6)
-    np.testing.assert_allclose(A, A_fd, rtol=1e-6, atol=1e-7)
+    A_fd = jacobian(lambda v: augmented_rhs(v, u, pa), z, step=FD_STEP, rtol=FD_RTOL)
+    np.testing.assert_allclose(A, A_fd, rtol=1e-8, atol=1e-9)
 
 
 @pytest.mark.parametrize("z, u", STATES)
 @pytest.mark.parametrize("dt", [DT, 0.02])
 def test_rk4_jacobian_matches_central_differences(pa, z, u, dt):
     F = augmented_rk4_jacobian(z, u, pa, dt)
-    F_fd = _central(lambda v: augmented_rk4(v, u, pa, dt), z, 1e-5)
-    # FD round-off is ~1e-12 absolute; entries like dt² d(f)/dM are far above it
-    np.testing.assert_allclose(F, F_fd, rtol=1e-6, atol=1e-10)
+    F_fd = jacobian(lambda v: augmented_rk4(v, u, pa, dt), z, step=FD_STEP, rtol=FD_RTOL)
+    # entries like dt² d(f)/dM are far above the differences' error
+    np.testing.assert_allclose(F, F_fd, rtol=1e-8, atol=1e-10)
     assert np.all(F[6] == np.eye(7)[6])  # M' = 0
 
 
@@ -194,7 +196,7 @@ def test_ukf_kappa_must_keep_sigma_spread_positive():
 @pytest.mark.parametrize("name", FILTERS)
 @pytest.mark.parametrize("key", ["p0_pos", "p0_vel", "p0_mass"])
 def test_initial_std_whose_square_overflows_is_rejected(name, key):
-    from estimators.augmented import STD_MAX
+    from estimators.kalman import STD_MAX
 
     assert np.isfinite(np.square(STD_MAX))
     estimators.make(name, EstimatorSetup(), **{key: STD_MAX})
@@ -412,8 +414,26 @@ def test_ukf_is_filterpys_class_with_hooks():
     kf = est.kf
     assert isinstance(kf, UnscentedKalmanFilter) and isinstance(kf, CompiledUnscentedKalmanFilter)
     assert isinstance(kf.points_fn, MerweScaledSigmaPoints)
-    assert kf.inv is ukf_module.inverse_kernel and kf.fx_sigmas is ukf_module.ukf_fx_sigmas
-    assert isinstance(estimators.make("ekf", EstimatorSetup()).kf, ExtendedKalmanFilter)
+    assert kf.inv is ukf_hooks_module.inverse_kernel
+    assert kf.fx_sigmas is ukf_module.ukf_fx_sigmas
+    ekf = estimators.make("ekf", EstimatorSetup()).kf
+    assert isinstance(ekf, ExtendedKalmanFilter) and isinstance(ekf, RK4ExtendedKalmanFilter)
+
+
+def test_ekf_predict_is_an_override_with_filterpys_effects(pa):
+    """``predict`` leaves the prior in x, P, x_prior, P_prior and the Jacobian in F."""
+    est = estimators.make("ekf", EstimatorSetup())
+    est.reset(np.array([0.0, 0.05, 0.0]))
+    kf = est.kf
+    x0, P0 = kf.x.copy(), kf.P.copy()
+    u = np.array([0.4, -0.1])
+    kf.predict(u)
+    x_ref, Phi = augmented_module.augmented_rk4_with_jacobian(x0, u, pa, DT)
+    np.testing.assert_array_equal(kf.x, x_ref)
+    np.testing.assert_array_equal(kf.F, Phi)
+    np.testing.assert_allclose(kf.P, Phi @ P0 @ Phi.T + est.Q, rtol=1e-14, atol=0)
+    np.testing.assert_array_equal(kf.x_prior, kf.x)
+    np.testing.assert_array_equal(kf.P_prior, kf.P)
 
 
 def test_finish_step_clips_and_checks():
@@ -450,16 +470,31 @@ def _reference_finish(est, t):
     return Estimate(state=x[:6].copy(), mass=float(x[MASS]), covariance=P.copy())
 
 
+class _ReferenceEKFFilter(ExtendedKalmanFilter):
+    """filterpy's EKF with ``predict`` overridden, priors copied as filterpy's own does."""
+
+    def __init__(self, pa, dt):
+        super().__init__(dim_x=DIM_Z, dim_z=3)
+        self.pa, self.dt = pa, dt
+
+    def predict(self, u=0):
+        self.x, self.P, self.F = ekf_module.ekf_predict(self.x, self.P, np.asarray(u, float),
+                                                        self.pa, self.dt, self.Q)
+        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+
+
 class _ReferenceEKF(EKF):
+    def _make_filter(self):
+        kf = _ReferenceEKFFilter(self._pa, self.setup.dt)
+        kf.x = np.zeros(DIM_Z)
+        kf.Q, kf.R = self.Q.copy(), self.R.copy()
+        return kf
+
     def update(self, t, y, u_prev):
         y, ok = self._measurement(y)
-        kf = self.kf
-        x, P, Phi = augmented_module.ekf_predict(kf.x, kf.P, np.asarray(u_prev, float),
-                                                 self._pa, self.setup.dt, kf.Q)
-        kf.x, kf.P, kf.F = x, P, Phi
-        kf.x_prior, kf.P_prior = x.copy(), P.copy()
+        self.kf.predict(u_prev)
         if ok:
-            kf.update(y, HJacobian=measure_jacobian, Hx=measure)
+            self.kf.update(y, HJacobian=measure_jacobian, Hx=measure)
         return _reference_finish(self, t)
 
 
@@ -520,7 +555,8 @@ def test_benchmark_reference_swaps_every_kalman_hook(name, monkeypatch):
     ys, us = _stream(30)
     compiled = _run(estimators.make(name, EstimatorSetup()), ys, us)
     assert use_pure_python(monkeypatch) > 0
-    for module in (augmented_module, ekf_module, ukf_module):
+    for module in (augmented_module, guard_module, kalman_module, ekf_module, ukf_module,
+                   ukf_hooks_module):
         assert not [k for k, v in vars(module).items() if isinstance(v, Dispatcher)]
     est = estimators.make(name, EstimatorSetup())
     kf = est.kf
