@@ -1,8 +1,9 @@
-r"""Augmented-state process model of the EKF and UKF baselines, and what they share (§5.3).
+r"""Augmented-state process and measurement model of the EKF and UKF baselines (§5.3).
 
-The augmented state is ``z = [X; M] = [x, psi, delta, x', psi', delta', M]`` (7). Its
-continuous model is §2 with zero disturbance (the filters do not know ``d``) and a constant
-mass, ``M' = 0`` (the random walk lives in ``Q`` only):
+The augmented state is ``z = [X; M] = [x, psi, delta, x', psi', delta', M]`` (7,
+:data:`estimators.layouts.AUG_STATE`). Its continuous model is §2 with zero disturbance (the
+filters do not know ``d``) and a constant mass, ``M' = 0`` (the random walk lives in ``Q``
+only):
 
 .. math::
 
@@ -23,45 +24,32 @@ exact derivative of that RK4 step, obtained by propagating the continuous Jacobi
 where ``z_i`` are the stage arguments. ``A`` itself is analytic: the derivatives of
 ``F, G`` with respect to ``psi`` and the velocities are written out in :func:`fg_jacobian`
 (derived by hand from §2), those with respect to ``M`` come from
-:func:`plant.kernels.fg_dmass`.
+:func:`plant.kernels.fg_dmass`. The measurement model is ``h(z) = z[0:3]``
+(:func:`measure`, Jacobian :func:`measure_jacobian`); the discrete process noise is
+:func:`process_noise`.
 
 All kernels are numba-compatible and compiled by :func:`plant._jit.jit` (plain Python when
-``TWSBR_PURE_PYTHON=1``). Their parameter argument ``pa`` is :func:`augmented_params`: the
-ten §1 parameters of :meth:`plant.params.RobotParams.as_array` followed by the admissible
-mass range ``[mass_min, mass_max]`` (12 values).
-
-The kernels also cover the filterpy hooks and the per-step bookkeeping of both filters:
-:func:`ukf_fx_sigmas` (the RK4 step of every sigma point in one call), :func:`measure` and
-:func:`measure_jacobian` (filterpy's ``Hx`` / ``HJacobian`` / ``hx``), :func:`state_is_finite`
-and :func:`finish_step`, the covariance guard run after every step (mass clipping, symmetrised
-``P``, Cholesky check).
-
-The Python part of the module holds what the two filters share: the options, the noise
-matrices, the guard's error messages (:func:`covariance_error`) and the reset/estimate logic
-(§5.3; values and reasoning in ``docs/tuning.md``, timings in ``docs/performance.md``).
+``TWSBR_PURE_PYTHON=1``). Their parameter argument ``pa`` is :func:`augmented_params`
+(:data:`estimators.layouts.AUG_PARAMS`): the ten §1 parameters of
+:meth:`plant.params.RobotParams.as_array` followed by the admissible mass range
+``[mass_min, mass_max]`` (12 values).
 """
 
 from __future__ import annotations
 
-import math
-from typing import Any
-
 import numpy as np
 
-from estimators.base import Estimate, Estimator, EstimatorSetup
-from estimators.highgain import initial_mass, initial_state
+from estimators.layouts import AUG_PARAMS, DIM_Z, MASS, PA_MASS_MAX, PA_MASS_MIN
 from plant._jit import jit
 from plant.kernels import fg, fg_dmass, inertias
-from plant.params import RobotParams
+from plant.params import D_, G_, L_, M_L, R_, RobotParams
 
-#: Dimension of the augmented state ``z = [X; M]``.
-DIM_Z = 7
-#: Index of the mass in ``z``.
-MASS = 6
+__all__ = ["DIM_Z", "MASS", "augmented_params", "augmented_rhs", "augmented_rhs_jacobian",
+           "augmented_rk4", "augmented_rk4_jacobian", "augmented_rk4_with_jacobian",
+           "fg_jacobian", "measure", "measure_jacobian", "process_noise"]
 
-
-class CovarianceError(ArithmeticError):
-    """The filter's covariance or state stopped being finite / symmetric positive definite."""
+#: Number of measured coordinates, ``y = [x, psi, delta]`` (§2).
+DIM_Y = 3
 
 
 def augmented_params(params: RobotParams) -> np.ndarray:
@@ -75,9 +63,11 @@ def augmented_params(params: RobotParams) -> np.ndarray:
     Returns
     -------
     ndarray, shape (12,)
+        :data:`~estimators.layouts.AUG_PARAMS`:
         ``[m_w, R, D, J_w, K_w, m_l, J_l, K_l, l, g, mass_min, mass_max]``.
     """
-    return np.concatenate([params.as_array(), [float(params.mass_min), float(params.mass_max)]])
+    return AUG_PARAMS.pack(robot=params.as_array(), mass_min=float(params.mass_min),
+                           mass_max=float(params.mass_max))
 
 
 # --------------------------------------------------------------------------------------------
@@ -104,8 +94,8 @@ def fg_jacobian(psi, xd, psid, deltad, mass, p):
         is :func:`plant.kernels.fg_dmass`; the others are derived by hand from §2 with
         ``dI3/dpsi = I3'``, ``dI3'/dpsi = 2 m_u l² (c² - s²)``, ``dDen/dpsi = 2 b² s c``.
     """
-    R, D, l, g = p[1], p[2], p[8], p[9]
-    m_u = mass - p[5]
+    R, D, l, g = p[R_], p[D_], p[L_], p[G_]
+    m_u = mass - p[M_L]
     s, c, I1, b, I2, I3, I3p = inertias(psi, mass, p)
     dI3p = 2.0 * m_u * l * l * (c * c - s * s)  # d I3' / d psi
     den = I1 * I2 - b * b * c * c
@@ -162,15 +152,16 @@ def augmented_rhs(z, u, pa):
     u : ndarray, shape (2,)
         ``[tau_psi, tau_delta]`` (N m).
     pa : ndarray, shape (12,)
-        :func:`augmented_params`; the mass is clipped to ``[pa[10], pa[11]]`` inside the model.
+        :func:`augmented_params`; the mass is clipped to its ``[mass_min, mass_max]`` inside
+        the model.
 
     Returns
     -------
     ndarray, shape (7,)
     """
-    mc = min(max(z[6], pa[10]), pa[11])
+    mc = min(max(z[MASS], pa[PA_MASS_MIN]), pa[PA_MASS_MAX])
     f1, f2, f3, g11, g21, g32 = fg(z[1], z[3], z[4], z[5], mc, pa)
-    out = np.zeros(7)
+    out = np.zeros(DIM_Z)
     out[0] = z[3]
     out[1] = z[4]
     out[2] = z[5]
@@ -188,21 +179,21 @@ def augmented_rhs_jacobian(z, u, pa):
     there); on the bounds themselves the interior derivative is used, so that a mean clipped
     onto a bound can still move back inside.
     """
-    mass = z[6]
-    inside = (mass >= pa[10]) and (mass <= pa[11])
-    mc = min(max(mass, pa[10]), pa[11])
+    mass = z[MASS]
+    inside = (mass >= pa[PA_MASS_MIN]) and (mass <= pa[PA_MASS_MAX])
+    mc = min(max(mass, pa[PA_MASS_MIN]), pa[PA_MASS_MAX])
     J = fg_jacobian(z[1], z[3], z[4], z[5], mc, pa)
-    A = np.zeros((7, 7))
+    A = np.zeros((DIM_Z, DIM_Z))
     A[0, 3] = 1.0
     A[1, 4] = 1.0
     A[2, 5] = 1.0
-    cols = (1, 3, 4, 5, 6)  # psi, x', psi', delta', M
+    cols = (1, 3, 4, 5, MASS)  # psi, x', psi', delta', M
     for r in range(3):
         ur = u[0] if r < 2 else u[1]
         for j in range(5):
             A[3 + r, cols[j]] = J[r, j] + J[3 + r, j] * ur
         if not inside:
-            A[3 + r, 6] = 0.0
+            A[3 + r, MASS] = 0.0
     return A
 
 
@@ -224,7 +215,7 @@ def augmented_rk4(z, u, pa, dt):
     Returns
     -------
     ndarray, shape (7,)
-        The prediction of ``z`` at ``t_k``; its mass component equals ``z[6]`` (``M' = 0``).
+        The prediction of ``z`` at ``t_k``; its mass component is that of ``z`` (``M' = 0``).
     """
     k1 = augmented_rhs(z, u, pa)
     k2 = augmented_rhs(z + 0.5 * dt * k1, u, pa)
@@ -240,7 +231,7 @@ def augmented_rk4_with_jacobian(z, u, pa, dt):
     ``Phi`` is the chain rule through the RK4 stages given in the module docstring, with the
     analytic continuous Jacobian :func:`augmented_rhs_jacobian` at each stage argument.
     """
-    eye = np.eye(7)
+    eye = np.eye(DIM_Z)
     k1 = augmented_rhs(z, u, pa)
     K1 = augmented_rhs_jacobian(z, u, pa)
     z2 = z + 0.5 * dt * k1
@@ -264,146 +255,19 @@ def augmented_rk4_jacobian(z, u, pa, dt):
 
 
 @jit
-def ekf_predict(x, P, u, pa, dt, Q):
-    """EKF time update (§5.3): ``x⁻ = RK4(x, u)``, ``P⁻ = Phi P Phiᵀ + Q``.
-
-    Returns
-    -------
-    x_prior : ndarray, shape (7,)
-    P_prior : ndarray, shape (7, 7)
-    Phi : ndarray, shape (7, 7)
-        The step's Jacobian at ``x``.
-    """
-    xn, Phi = augmented_rk4_with_jacobian(x, u, pa, dt)
-    Pn = Phi @ P @ Phi.T + Q
-    return xn, Pn, Phi
-
-
-@jit
-def ukf_fx(z, dt, u, pa):
-    """UKF process model with filterpy's signature ``fx(x, dt, **fx_args)`` (§5.3)."""
-    return augmented_rk4(z, u, pa, dt)
-
-
-@jit
-def ukf_fx_sigmas(sigmas, dt, u, pa):
-    """:func:`ukf_fx` applied to every sigma point in one call (§5.3).
-
-    The work of filterpy's ``UnscentedKalmanFilter.compute_process_sigmas`` loop
-    (``sigmas_f[i] = fx(sigmas[i], dt, **fx_args)``), with the same RK4 step per row.
-
-    Parameters
-    ----------
-    sigmas : ndarray, shape (n_sigma, 7)
-        Sigma points of ``z = [X; M]`` at ``t_{k-1}``, one per row.
-    dt : float
-        Step (s).
-    u : ndarray, shape (2,)
-        ``u_{k-1}``, held over the step.
-    pa : ndarray, shape (12,)
-        :func:`augmented_params`.
-
-    Returns
-    -------
-    ndarray, shape (n_sigma, 7)
-        ``augmented_rk4(sigmas[i], u, pa, dt)`` in row ``i``.
-    """
-    out = np.empty((sigmas.shape[0], sigmas.shape[1]))
-    for i in range(sigmas.shape[0]):
-        out[i] = augmented_rk4(sigmas[i], u, pa, dt)
-    return out
-
-
-@jit
 def measure(z):
     """Measurement model ``h(z) = z[0:3] = [x, psi, delta]`` (§2, §5.3)."""
-    return z[:3].copy()
+    return z[:DIM_Y].copy()
 
 
 @jit
 def measure_jacobian(z):
     """Jacobian of :func:`measure`: ``H = [I3, 0]`` (3×7)."""
-    H = np.zeros((3, 7))
+    H = np.zeros((DIM_Y, DIM_Z))
     H[0, 0] = 1.0
     H[1, 1] = 1.0
     H[2, 2] = 1.0
     return H
-
-
-@jit
-def state_is_finite(x, P):
-    """True when every entry of the state ``x`` (1-D) and of the covariance ``P`` is finite."""
-    return np.all(np.isfinite(x)) and np.all(np.isfinite(P))
-
-
-@jit
-def finish_step(x, P, lo, hi):
-    """End of a filter step (§5.3): clip the mass mean, check and symmetrise ``P``.
-
-    The mass mean ``x[6]`` is clipped into ``[lo, hi]`` when it is finite; then ``x`` and
-    ``P`` must be finite and ``P_s = (P + Pᵀ) / 2`` must be positive definite, which is
-    checked by a Cholesky factorisation (``numpy.linalg.cholesky``; its
-    ``numpy.linalg.LinAlgError`` is not caught here).
-
-    Parameters
-    ----------
-    x : ndarray, shape (7,)
-        State estimate after the update (or the prediction alone).
-    P : ndarray, shape (7, 7)
-        Its covariance.
-    lo, hi : float
-        Admissible mass range of §1.
-
-    Returns
-    -------
-    code : int
-        0 when all is well, 1 if the clipped ``x`` has a non-finite entry, 2 if ``P`` has one
-        (the Cholesky check is then skipped).
-    x_clipped : ndarray, shape (7,)
-        A copy of ``x`` with the mass clipped.
-    P_sym : ndarray, shape (7, 7)
-        ``(P + Pᵀ) / 2``.
-    P_copy : ndarray, shape (7, 7)
-        A copy of ``P_sym`` (for the :class:`~estimators.base.Estimate`).
-    state : ndarray, shape (6,)
-        A copy of ``x_clipped[:6]``.
-
-    Raises
-    ------
-    numpy.linalg.LinAlgError
-        If ``code`` would be 0 but ``P_sym`` is not positive definite.
-    """
-    xo = x.copy()
-    m = xo[6]
-    if math.isfinite(m):
-        xo[6] = min(max(m, lo), hi)
-    Ps = 0.5 * (P + P.T)
-    code = 0
-    if not np.all(np.isfinite(xo)):
-        code = 1
-    elif not np.all(np.isfinite(P)):
-        code = 2
-    else:
-        np.linalg.cholesky(Ps)
-    return code, xo, Ps, Ps.copy(), xo[:6].copy()
-
-
-# --------------------------------------------------------------------------------------------
-# what the two filters share (Python)
-# --------------------------------------------------------------------------------------------
-#: Options common to the EKF and the UKF with their defaults (``docs/tuning.md``).
-KALMAN_OPTIONS: dict[str, float | None] = {
-    "q_pos": 1e-8,  # white-noise intensity on each position rate ((m or rad)²/s)
-    "q_vel": 3e-3,  # white-noise acceleration intensity per axis ((m/s² or rad/s²)² s)
-    "q_mass": 1e-4,  # random-walk intensity of the mass (kg²/s)
-    "r_floor": 1e-8,  # floor of the measurement variance ((1e-4 m or rad)²)
-    "p0_pos": None,  # initial position std; None: the measurement std sqrt(R_ii)
-    "p0_vel": 0.5,  # initial velocity std (m/s, rad/s)
-    "p0_mass": 1.0,  # initial mass std (kg)
-    "mass0": None,  # initial mass estimate (kg); None: the case's rhô(0)
-}
-#: Position std used when the first sample is missing (X̂1(0) = 0).
-P0_POS_MISSING = 1.0
 
 
 def process_noise(dt: float, q_pos: float, q_vel: float, q_mass: float) -> np.ndarray:
@@ -426,129 +290,10 @@ def process_noise(dt: float, q_pos: float, q_vel: float, q_mass: float) -> np.nd
     ndarray, shape (7, 7)
     """
     Q = np.zeros((DIM_Z, DIM_Z))
-    for i in range(3):
+    for i in range(DIM_Y):  # position i, velocity i + 3
+        v = i + DIM_Y
         Q[i, i] = q_vel * dt**3 / 3.0 + q_pos * dt
-        Q[i, i + 3] = Q[i + 3, i] = q_vel * dt**2 / 2.0
-        Q[i + 3, i + 3] = q_vel * dt
+        Q[i, v] = Q[v, i] = q_vel * dt**2 / 2.0
+        Q[v, v] = q_vel * dt
     Q[MASS, MASS] = q_mass * dt
     return Q
-
-
-def covariance_error(code: int, x: np.ndarray, P: np.ndarray, who: str,
-                     t: float) -> CovarianceError:
-    """The :class:`CovarianceError` of a failed :func:`finish_step` (§5.3).
-
-    Parameters
-    ----------
-    code : int
-        :func:`finish_step`'s code: 1 non-finite state, 2 non-finite covariance, any other value
-        a failed Cholesky factorisation of the symmetrised ``P``.
-    x : ndarray, shape (7,)
-        The (clipped) state estimate.
-    P : ndarray, shape (7, 7)
-        The covariance, symmetrised or not.
-    who : str
-        Filter name for the message.
-    t : float
-        Time of the step (s), for the message.
-
-    Returns
-    -------
-    CovarianceError
-        To be raised by the caller.
-    """
-    if code == 1:
-        return CovarianceError(f"{who}: non-finite state estimate at t = {t:.4f} s: {x}")
-    if code == 2:
-        return CovarianceError(f"{who}: non-finite covariance at t = {t:.4f} s")
-    P = np.asarray(P, dtype=np.float64)
-    eig = np.linalg.eigvalsh(0.5 * (P + P.T))
-    return CovarianceError(
-        f"{who}: covariance is not positive definite at t = {t:.4f} s "
-        f"(Cholesky failed; smallest eigenvalue {eig[0]:.3e}): the filter diverged or "
-        f"is mistuned"
-    )
-
-
-class AugmentedKalmanFilter(Estimator):
-    """Common part of the EKF and the UKF on ``z = [X; M]`` (§5.3).
-
-    Holds the validated tuning (``R``, ``Q``, ``P0``, ``mass0``), the kernel parameters and
-    the reset/estimate logic. Subclasses build the filterpy object in :meth:`_make_filter`
-    and implement :meth:`update`.
-
-    ``R = diag(max(noise_power / dt, r_floor))`` (§5.3); ``Q`` is :func:`process_noise`;
-    ``P0 = diag(p0_pos², p0_vel², p0_mass²)`` with ``p0_pos`` defaulting to ``sqrt(R_ii)``
-    since ``X̂1(0) = y_0`` (§5.1). The mass mean is clipped into the admissible range after
-    every update; the model is evaluated at the clipped mass (:func:`augmented_rhs`).
-    """
-
-    def __init__(self, setup: EstimatorSetup, **options: Any) -> None:
-        super().__init__(setup, **options)
-        q_pos = self._option_float("q_pos", 0.0, strict=False)
-        q_vel = self._option_float("q_vel", 0.0, strict=False)
-        q_mass = self._option_float("q_mass", 0.0, strict=False)
-        r_floor = self._option_float("r_floor", 0.0)
-        self._p0_vel = self._option_float("p0_vel", 0.0)
-        self._p0_mass = self._option_float("p0_mass", 0.0)
-        r = np.maximum(setup.noise_power / setup.dt, r_floor)
-        self.R = np.diag(r)
-        if self.options["p0_pos"] is None:
-            self._p0_pos = np.sqrt(r)
-        else:
-            self._p0_pos = np.full(3, self._option_float("p0_pos", 0.0))
-        for key, std in (("p0_pos", self._p0_pos), ("p0_vel", self._p0_vel),
-                         ("p0_mass", self._p0_mass)):
-            if not np.all(np.isfinite(np.square(std))):
-                raise ValueError(f"option {key!r} of estimator {self.name!r} is too large: "
-                                 f"its square overflows, got {std!r}")
-        self.Q = process_noise(setup.dt, q_pos, q_vel, q_mass)
-        self._mass0 = initial_mass(self)
-        self._pa = augmented_params(setup.params)
-        self._dt = float(setup.dt)
-        self._lo, self._hi = self.mass_bounds
-        self._kf = self._make_filter()
-
-    def _make_filter(self) -> Any:
-        raise NotImplementedError
-
-    @property
-    def kf(self) -> Any:
-        """The underlying filterpy filter (for inspection and tests)."""
-        return self._kf
-
-    def initial_covariance(self, usable: bool) -> np.ndarray:
-        """``P0`` (7×7) of :class:`AugmentedKalmanFilter`; wide positions if ``y_0`` is missing."""
-        pos = self._p0_pos if usable else np.full(3, P0_POS_MISSING)
-        std = np.concatenate([pos, np.full(3, self._p0_vel), [self._p0_mass]])
-        return np.diag(std * std)
-
-    def reset(self, y0: np.ndarray) -> Estimate:
-        """``ẑ(0) = [y_0; 0; mass0]`` (as the AHGO, §5.1) and ``P(0) = P0``."""
-        self.nan_samples = 0
-        y, ok = self._measurement(y0)
-        self._kf = self._make_filter()
-        x = np.empty(DIM_Z)
-        x[:6] = initial_state(y, ok)
-        x[MASS] = self._mass0
-        self._kf.x = x
-        self._kf.P = self.initial_covariance(ok)
-        return self._estimate()
-
-    def _finish(self, t: float) -> Estimate:
-        """Clip the mass mean, check ``x`` and ``P`` (:func:`finish_step`), return the estimate."""
-        kf = self._kf
-        try:
-            code, x, P, cov, state = finish_step(kf.x, kf.P, self._lo, self._hi)
-        except np.linalg.LinAlgError:
-            raise covariance_error(3, kf.x, kf.P, self.name, t) from None
-        if code:
-            raise covariance_error(code, x, P, self.name, t)
-        kf.x = x
-        kf.P = P
-        return Estimate(state, float(x[MASS]), cov)
-
-    def _estimate(self) -> Estimate:
-        x = self._kf.x
-        return Estimate(state=x[:6].copy(), mass=float(x[MASS]),
-                        covariance=np.array(self._kf.P, dtype=np.float64, copy=True))
