@@ -25,11 +25,15 @@ def _cmd_list(args: argparse.Namespace) -> int:
     for name in case_names():
         case = get_case(name)
         print(f"  {name:<20} {case.description}")
-    print("estimators:")
+    print("estimators (options: name, type, default, bounds, unit, what it is):")
     for name, info in estimators.describe().items():
-        opts = ", ".join(f"{k}={v}" for k, v in info["options"].items()) or "(no options)"
         print(f"  {name:<20} {info['summary']}")
-        print(f"  {'':<20} options: {opts}")
+        specs = estimators.option_specs(name)
+        if not specs:
+            print(f"  {'':<20} (no options)")
+        for spec in specs.values():
+            print(f"    {spec.name:<8} {spec.type_name:<13} {spec.default!s:<7} "
+                  f"{spec.bounds_text():<25} {spec.unit or '-':<20} {spec.doc}")
     print(f"controller gains: {', '.join(GAINS)} (default lqr)")
     print(f"modes: {', '.join(MODES)} (default closed)")
     return 0

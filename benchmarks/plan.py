@@ -142,9 +142,9 @@ def parse_options(items: list[str], labels: list[str]) -> dict[str, dict[str, An
             lab = target[0]
             out[lab][key[len(lab) + 1:]] = parse_value(value)
             continue
-        takers = [lab for lab in labels if key in estimators.get(lab).OPTIONS]
+        takers = [lab for lab in labels if key in estimators.option_specs(lab)]
         if not takers:
-            valid = {lab: sorted(estimators.get(lab).OPTIONS) for lab in labels}
+            valid = {lab: sorted(estimators.option_specs(lab)) for lab in labels}
             raise SuiteError(f"--option {key!r} is not an option of {labels}; valid: {valid}")
         for lab in takers:
             out[lab][key] = parse_value(value)

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import estimators
 from benchmarks.cli import main
 from benchmarks.results import COLUMNS, TIMING_COLUMNS, read_results
 
@@ -98,8 +99,13 @@ def test_bad_requests_exit_2_with_a_clear_message(tmp_path, capsys, argv, messag
 def test_list_shows_cases_and_estimators(capsys):
     assert main(["list"]) == 0
     out = capsys.readouterr().out
-    for word in ("nominal", "mass_step", "ahgo", "hgo", "oracle", "theta=10.0", "isotropic"):
+    for word in ("nominal", "mass_step", "ahgo", "hgo", "oracle", "isotropic"):
         assert word in out
+    for name in estimators.names():  # every declared option with its default, bounds and doc
+        for spec in estimators.option_specs(name).values():
+            line = next(x for x in out.splitlines() if x.split()[:1] == [spec.name]
+                        and spec.doc in x)
+            assert str(spec.default) in line and spec.bounds_text() in line
 
 
 def test_option_targets_one_estimator(tmp_path, short_case):
