@@ -1,4 +1,4 @@
-"""Benchmark cases of model.md §7 as TOML data files, loaded with validation.
+"""Benchmark cases of docs/model.md §7 as TOML data files, loaded with validation.
 
 A case file ``NAME.toml`` (the file stem is the case name) holds::
 

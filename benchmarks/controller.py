@@ -1,4 +1,4 @@
-"""The paper's high-gain tracking controller with LQR-designed or isotropic gains (model.md §4).
+"""The paper's high-gain tracking controller, LQR-designed or isotropic gains (docs/model.md §4).
 
 ``u = G⁺(X̂1, rhô) (q_r'' - F(X̂1, X̂2, rhô) - Kp e1 - Kd e2)``, ``e1 = X̂1 - q_r``,
 ``e2 = X̂2 - q_r'``, ``G⁺ = (GᵀG)⁻¹Gᵀ``, torques saturated.

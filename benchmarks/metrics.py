@@ -1,4 +1,4 @@
-"""Per-run metrics of model.md §8, computed from a run's time series."""
+"""Per-run metrics of docs/model.md §8, computed from a run's time series."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The closed-loop runner: plant + reference + estimators + controller (model.md §6, §8).
+"""The closed-loop runner: plant + reference + estimators + controller (docs/model.md §6, §8).
 
 One pass simulates one (case, seed). In ``closed`` mode one estimator feeds the controller;
 in ``shadow`` mode the controller runs on the oracle and every estimator observes the very same

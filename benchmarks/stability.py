@@ -1,4 +1,4 @@
-r"""Linear stability of the closed loop at upright rest (model.md §4, §8 ``ctrl_pole_max_re``).
+r"""Linear stability of the closed loop at upright rest (docs/model.md §4, §8 ``ctrl_pole_max_re``).
 
 The controller of §4 gets the exact state and mass and a reference at rest
 (``q_r = q_r' = q_r'' = 0``); the plant is :func:`plant.kernels.plant_rhs` without

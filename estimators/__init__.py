@@ -1,4 +1,4 @@
-"""Estimators of the suite behind one interface, and their registry (model.md §5)."""
+"""Estimators of the suite behind one interface, and their registry (docs/model.md §5)."""
 
 from estimators import ahgo, ekf, hgo, oracle, ukf  # noqa: F401  (registration)
 from estimators.base import Estimate, Estimator, EstimatorSetup

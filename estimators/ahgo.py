@@ -1,4 +1,4 @@
-"""The paper's adaptive high-gain observer, AHGO (model.md §5.1; Farza et al. 2009)."""
+"""The paper's adaptive high-gain observer, AHGO (docs/model.md §5.1; Farza et al. 2009)."""
 
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ class AHGOOptions(HighGainOptions):
 
 @register
 class AdaptiveHighGainObserver(Estimator):
-    r"""Joint estimation of the velocities and the body mass (model.md §5.1).
+    r"""Joint estimation of the velocities and the body mass (docs/model.md §5.1).
 
     The adaptive high-gain observer of Farza et al. [1]_, a high-gain observer [2]_ [3]_ of
     the state with the unknown mass ``ρ`` adapted by a gradient on the output error:

@@ -1,4 +1,4 @@
-"""The estimator interface every observer and filter of the suite implements (model.md §5).
+"""The estimator interface every observer and filter of the suite implements (docs/model.md §5).
 
 Timing contract (§5): at ``t_k = k dt`` an estimator receives the measurement ``y_k``
 (``[x, psi, delta]``, possibly noisy, delayed, or NaN when missing) and the input

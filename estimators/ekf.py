@@ -1,4 +1,4 @@
-r"""Extended Kalman filter on the mass-augmented state (model.md §5.3).
+r"""Extended Kalman filter on the mass-augmented state (docs/model.md §5.3).
 
 filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter` has a linear ``predict``
 (``x = F x + B u``); its documentation says to override ``predict_x`` or ``predict`` when
@@ -97,7 +97,7 @@ class RK4ExtendedKalmanFilter(ExtendedKalmanFilter):
 
 @register
 class EKF(AugmentedKalmanFilter):
-    r"""Joint state-and-mass EKF by state augmentation, ``z = [X; M]`` (model.md §5.3).
+    r"""Joint state-and-mass EKF by state augmentation, ``z = [X; M]`` (docs/model.md §5.3).
 
     An extended Kalman filter [1]_ on filterpy's class [2]_ with the nonlinear time update of
     :class:`RK4ExtendedKalmanFilter`:

@@ -1,4 +1,4 @@
-"""The covariance guard of the Kalman filters, run after every step (model.md §5.3).
+"""The covariance guard of the Kalman filters, run after every step (docs/model.md §5.3).
 
 :func:`finish_step` (compiled) clips the mass mean into the admissible range, symmetrises
 ``P`` and checks that ``x`` and ``P`` are finite and ``P`` positive definite (Cholesky);

@@ -1,4 +1,4 @@
-"""Standard high-gain observer with the mass fixed at its nominal value (model.md §5.2)."""
+"""Standard high-gain observer with the mass fixed at its nominal value (docs/model.md §5.2)."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ from estimators.registry import register
 
 @register
 class HighGainObserver(Estimator):
-    r"""High-gain observer of model.md §5.2: §5.1 without ``Λ``, ``S`` and adaptation.
+    r"""High-gain observer of docs/model.md §5.2: §5.1 without ``Λ``, ``S`` and adaptation.
 
     .. math::
 

@@ -1,4 +1,4 @@
-"""Options and configuration shared by the high-gain observers (model.md §5.1, §5.2)."""
+"""Options and configuration shared by the high-gain observers (docs/model.md §5.1, §5.2)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-r"""What the EKF and the UKF share: options, tuning, reset and estimate (model.md §5.3).
+r"""What the EKF and the UKF share: options, tuning, reset and estimate (docs/model.md §5.3).
 
 Both filters estimate the augmented state ``z = [X; M]`` (:mod:`estimators.augmented`) with
 the tuning of ``docs/tuning.md``:
@@ -64,7 +64,7 @@ class KalmanOptions(OptionSet):
 
 
 class AugmentedKalmanFilter(Estimator):
-    """Common part of the EKF and the UKF on ``z = [X; M]`` (model.md §5.3).
+    """Common part of the EKF and the UKF on ``z = [X; M]`` (docs/model.md §5.3).
 
     Holds the validated tuning (``R``, ``Q``, ``P0``, ``mass0``), the kernel parameters and
     the reset/estimate logic. Subclasses build the filterpy object in :meth:`_make_filter`

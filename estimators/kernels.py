@@ -1,4 +1,4 @@
-"""Compiled kernels of the high-gain observers (model.md §5.1, §5.2).
+"""Compiled kernels of the high-gain observers (docs/model.md §5.1, §5.2).
 
 The AHGO state is ``z = [X̂ (6), Λ1 (3), Λ2 (3), S, rhô]`` (14, :data:`AHGO_STATE`); the HGO
 state is ``X̂`` (6). ``inject = False`` turns the output injection off (a missing sample:
@@ -65,7 +65,7 @@ def _clip(v, lo, hi):
 
 @jit
 def ahgo_rhs(z, y, u, cfg, p, inject):
-    """Right-hand side of the adaptive high-gain observer, written out as in model.md §5.1.
+    """Right-hand side of the adaptive high-gain observer, written out as in docs/model.md §5.1.
 
     ``X̂1' = X̂2 + θ (K1 e + Λ1 (Λ1·e)/S)``, ``X̂2' = F + G u + θ² (K2 e + Λ2 (Λ1·e)/S)``,
     ``Λ1' = θ (Λ2 - K1 Λ1)``, ``Λ2' = -θ K2 Λ1 + (1/θ) d(F + G u)/drho``,
@@ -220,7 +220,7 @@ def work_array(state: Layout, cfg: np.ndarray, p: np.ndarray, dt: float,
     """The work array of :func:`ahgo_update` / :func:`hgo_update`: state, then constants.
 
     Layout :func:`estimators.layouts.observer_work` ``[state, cfg (8), p (10), dt, rho]``,
-    the state zero; one array so that a compiled call has few arguments to unbox (model.md
+    the state zero; one array so that a compiled call has few arguments to unbox (docs/model.md
     §5.1, §5.2).
 
     Parameters

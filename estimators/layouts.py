@@ -1,4 +1,4 @@
-"""Named layouts of the estimators' flat kernel arrays (model.md §5.1-§5.3).
+"""Named layouts of the estimators' flat kernel arrays (docs/model.md §5.1-§5.3).
 
 One :class:`plant.layout.Layout` per array; the integer offsets the compiled kernels use are
 module-level constants derived from it here (numba freezes them at compile time: a name costs

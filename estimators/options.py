@@ -1,4 +1,4 @@
-"""Estimator options declared once: a frozen dataclass per estimator (model.md §5).
+"""Estimator options declared once: a frozen dataclass per estimator (docs/model.md §5).
 
 Each estimator declares its options as the fields of one frozen dataclass derived from
 :class:`OptionSet`, every field made by :func:`option` with its default, bounds, unit and a

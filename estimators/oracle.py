@@ -1,4 +1,4 @@
-"""The oracle: true state and true mass, a reference row (model.md §5.4)."""
+"""The oracle: true state and true mass, a reference row (docs/model.md §5.4)."""
 
 from __future__ import annotations
 

@@ -45,7 +45,7 @@ def option_specs(name: str) -> dict[str, OptionSpec]:
     """Option name -> :class:`~estimators.options.OptionSpec` of the estimator ``name``.
 
     In declaration order; each record holds the default, the bounds, the unit and the doc
-    line (model.md §5). A new dict: changing it changes nothing.
+    line (docs/model.md §5). A new dict: changing it changes nothing.
     """
     return get(name).Options.specs()
 

@@ -1,4 +1,4 @@
-"""Unscented Kalman filter on the mass-augmented state (model.md §5.3).
+"""Unscented Kalman filter on the mass-augmented state (docs/model.md §5.3).
 
 filterpy's :class:`~filterpy.kalman.UnscentedKalmanFilter` with Merwe scaled sigma points,
 run through the compiled hooks of :mod:`estimators.ukf_hooks`.
@@ -56,7 +56,7 @@ class UKFOptions(KalmanOptions):
 
 @register
 class UKF(AugmentedKalmanFilter):
-    r"""Joint state-and-mass UKF by state augmentation, ``z = [X; M]`` (model.md §5.3).
+    r"""Joint state-and-mass UKF by state augmentation, ``z = [X; M]`` (docs/model.md §5.3).
 
     The unscented Kalman filter [1]_ [2]_ of filterpy [3]_ with
     ``MerweScaledSigmaPoints(7, alpha, beta, kappa)``: :math:`2n + 1 = 15` sigma points

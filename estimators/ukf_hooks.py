@@ -1,4 +1,4 @@
-"""Compiled versions of the hooks filterpy's UnscentedKalmanFilter documents (model.md §5.3).
+"""Compiled versions of the hooks filterpy's UnscentedKalmanFilter documents (docs/model.md §5.3).
 
 The per-sample cost of :class:`filterpy.kalman.UnscentedKalmanFilter` is mostly its Python
 loops over the 15 sigma points, so the UKF is given compiled versions of the hooks filterpy

@@ -1,4 +1,4 @@
-"""Compiled scalar kernels of the robot model (model.md §2).
+"""Compiled scalar kernels of the robot model (docs/model.md §2).
 
 Every function here is written in the subset of Python that numba compiles, works on floats
 and float64 arrays only, and is wrapped by :func:`plant._jit.jit`. The typed public API is in
@@ -8,7 +8,7 @@ their inner loops.
 Parameter array ``p`` is :meth:`plant.params.RobotParams.as_array`, read through the named
 indices of :data:`plant.params.PARAM_LAYOUT` (``p[R_]``, ``p[G_]``...). A disturbance is a
 ``(3, 3)`` array ``dist`` whose rows are amplitude, angular frequency and phase, so that
-``d_i(t) = dist[0, i] sin(dist[1, i] t + dist[2, i])`` (model.md §7).
+``d_i(t) = dist[0, i] sin(dist[1, i] t + dist[2, i])`` (docs/model.md §7).
 """
 
 from __future__ import annotations

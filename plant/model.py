@@ -1,4 +1,4 @@
-"""Equations of motion of the robot: typed public functions (model.md §2, §4)."""
+"""Equations of motion of the robot: typed public functions (docs/model.md §2, §4)."""
 
 from __future__ import annotations
 

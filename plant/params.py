@@ -1,4 +1,4 @@
-"""Robot parameters (model.md §1)."""
+"""Robot parameters (docs/model.md §1)."""
 
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ N_PARAMS = PARAM_LAYOUT.length
 
 @dataclass(frozen=True)
 class RobotParams:
-    """Known parameters of the two-wheeled robot (model.md §1).
+    """Known parameters of the two-wheeled robot (docs/model.md §1).
 
     Parameters
     ----------

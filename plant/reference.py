@@ -1,4 +1,4 @@
-"""Reference trajectories (model.md §3): filtered trapezoid on x, filtered step on delta."""
+"""Reference trajectories (docs/model.md §3): filtered trapezoid on x, filtered step on delta."""
 
 from __future__ import annotations
 

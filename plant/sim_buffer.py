@@ -1,4 +1,4 @@
-"""The simulator's sample as one compiled call on two packed work arrays (model.md §2, §5, §7).
+"""The simulator's sample as one compiled call on two packed work arrays (docs/model.md §2, §5, §7).
 
 :class:`plant.simulator.Simulator` keeps its state, delay rings, pre-drawn random numbers and
 schedules in a float64 array ``fw`` and its counters, switches, region offsets and sample

@@ -1,4 +1,4 @@
-"""The common plant interface: the true robot advanced sample by sample (model.md §2, §5, §7).
+"""The common plant interface: the true robot advanced sample by sample (docs/model.md §2, §5, §7).
 
 Timing contract (§5): :meth:`Simulator.reset` returns ``y_0``; each :meth:`Simulator.step`
 applies ``u_k`` over ``[t_k, t_{k+1})`` (zero-order hold, possibly delayed) and returns

@@ -1,4 +1,4 @@
-"""The paper's qualitative claims (model.md §9), measured on a results table.
+"""The paper's qualitative claims (docs/model.md §9), measured on a results table.
 
 Every claim is declared once as a :class:`Claim`: its statement, the quantitative test, the
 runs it needs (:class:`reports.rows.RowSpec`: case, estimator name and options, mode) and the
@@ -25,7 +25,7 @@ FAILS = "does not hold"
 #: Verdict when the rows are present but a saved series the test needs is not.
 NOT_MEASURED = "not measured"
 
-#: Thresholds of the claims (model.md §9 made quantitative).
+#: Thresholds of the claims (docs/model.md §9 made quantitative).
 TRACK_X_RMS_MAX = 0.1    # m        (C1, C4)
 PSI_MAX_MAX = 0.1        # rad      (C1, C4)
 VEL_REL_MAX = 0.10       # -        (C2) velocity error RMS / true velocity RMS

@@ -1,7 +1,7 @@
 """Which rows of a results table are which run: estimator name, options and controller.
 
 A row of ``results.csv`` is named by its estimator *label* (``ahgo_theta20``), which a suite
-chooses freely. What a claim (model.md §9) or a figure needs is a run: an estimator name with
+chooses freely. What a claim (docs/model.md §9) or a figure needs is a run: an estimator name with
 its options (§5), a case (§7), a mode (§6) and the controller's gains (§4). :func:`annotate`
 adds that identity to every row, from the row's ``options`` and ``controller`` JSON cells and,
 where those are empty (older results), from ``manifest.json``; :class:`RowSpec` declares a run
@@ -18,7 +18,7 @@ from typing import Any
 
 import pandas as pd
 
-#: Defaults of the options that claims and figures select on (model.md §5.1: θ = 10). An
+#: Defaults of the options that claims and figures select on (docs/model.md §5.1: θ = 10). An
 #: option given with its default value names the same run as the option left out.
 DEFAULT_OPTIONS: dict[str, dict[str, float]] = {"ahgo": {"theta": 10.0}}
 #: Gains of the controller when neither the row nor the manifest says (§4: the default).

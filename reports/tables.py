@@ -1,4 +1,4 @@
-"""Markdown tables of a ``results.csv`` (model.md §8): a small renderer and the report's tables.
+"""Markdown tables of a ``results.csv`` (docs/model.md §8): a small renderer and the tables.
 
 Aggregates over seeds use the runs whose status is ``ok`` only: the metrics of a diverged run
 cover the part before divergence and are not comparable; such runs are counted in the

@@ -73,7 +73,7 @@ def test_isotropic_gains_leave_one_unstable_pole_whatever_lambda(lam, mass):
 
     Along ``n ⊥ g = [g1, g2]`` the G⁺ law applies no torque, so with the actuated direction
     held, ``n·q'' = n·[a1, a2] psi`` gives the pole ``sqrt(g1 (g1 a2 - g2 a1) / |g|²)``
-    (1.39 rad/s at 6 kg; model.md §4 says "about +1", see docs/findings.md).
+    (1.39 rad/s at 6 kg; docs/model.md §4 says "about +1", see docs/findings.md).
     """
     ctrl = TrackingController(PARAMS, "isotropic", lam=lam)
     ev = np.linalg.eigvals(_closed_loop_jacobian(ctrl, mass))

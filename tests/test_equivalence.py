@@ -1,6 +1,6 @@
 """The pure-Python reference path and the compiled path give the same runs (issue 7).
 
-The pure path (``TWSBR_PURE_PYTHON=1``, model.md §2, §4, §5.1 kernels as plain Python) runs in
+The pure path (``TWSBR_PURE_PYTHON=1``, docs/model.md §2, §4, §5.1 kernels as plain Python) runs in
 a subprocess, since the switch acts at import; the compiled path runs here. Both simulate the
 AHGO closed loop on shortened ``nominal`` and ``disturbance_noise`` cases with the same seed.
 """

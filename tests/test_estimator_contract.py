@@ -214,7 +214,7 @@ def test_option_errors_are_value_errors():
 
 
 def test_option_specs_of_the_ahgo():
-    """The done-when check of the option declaration (model.md §5.1 defaults)."""
+    """The done-when check of the option declaration (docs/model.md §5.1 defaults)."""
     specs = estimators.option_specs("ahgo")
     assert list(specs) == ["theta", "K1", "K2", "psi_sat", "vel_sat", "mass0", "mu", "S0"]
     assert {k: s.default for k, s in specs.items()} == {

@@ -1,4 +1,4 @@
-"""The named layouts of the estimators' kernel arrays (estimators.layouts, model.md §5)."""
+"""The named layouts of the estimators' kernel arrays (estimators.layouts, docs/model.md §5)."""
 
 import numpy as np
 

@@ -1,4 +1,4 @@
-"""EKF and UKF baselines on the mass-augmented state (model.md §5.3)."""
+"""EKF and UKF baselines on the mass-augmented state (docs/model.md §5.3)."""
 
 import dataclasses
 

@@ -1,7 +1,7 @@
 """The §5.1 and §5.2 observer equations, pinned against a direct matrix implementation.
 
 The kernels of :mod:`estimators.kernels` are written out on scalars for speed. This module
-writes model.md §5.1 once more in its matrix form (``Δθ``, ``K``, ``A``, ``C``, ``Λ``, ``S``)
+writes docs/model.md §5.1 once more in its matrix form (``Δθ``, ``K``, ``A``, ``C``, ``Λ``, ``S``)
 with numpy and checks that both agree to rounding at random points, including pitch beyond
 the 0.6 rad saturation, velocities beyond 5 (the Lipschitz prolongation) and masses inside,
 on and outside the admissible range (the clipping and the projection of rhô').

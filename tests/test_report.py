@@ -1,4 +1,4 @@
-"""The markdown report, built from a results folder alone (model.md §4, §8, §9)."""
+"""The markdown report, built from a results folder alone (docs/model.md §4, §8, §9)."""
 
 import ast
 import json

@@ -5,7 +5,7 @@ Run with ``pytest benchmarks/perf --benchmark-only --benchmark-json .benchmarks/
 
 - ``estimator update``: one ``update`` of every registered estimator (``estimators.names()``,
   so filters added later are picked up); the oracle is bound to a fixed dummy truth;
-- ``plant``: one :meth:`plant.Simulator.step` (disturbance and sensor noise on, model.md §7);
+- ``plant``: one :meth:`plant.Simulator.step` (disturbance and sensor noise on, docs/model.md §7);
 - ``controller``: one :meth:`benchmarks.controller.TrackingController.__call__` (§4);
 - ``kernels``: the raw kernels ``rk4_plant`` (§2), ``ahgo_step`` (§5.1), ``hgo_step`` (§5.2)
   and ``control_law`` (§4).
@@ -149,7 +149,7 @@ def _json_folder(request: pytest.FixtureRequest) -> None:
 @pytest.mark.parametrize("name", estimators.names())
 def test_estimator_update(benchmark: Any, monkeypatch: pytest.MonkeyPatch, name: str,
                           impl: str) -> None:
-    """One ``update`` of the estimator ``name`` (model.md §5)."""
+    """One ``update`` of the estimator ``name`` (docs/model.md §5)."""
     _select(impl, monkeypatch)
     _label(benchmark, "estimator update", name, impl)
     est = estimators.make(name, EstimatorSetup())
