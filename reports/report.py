@@ -250,7 +250,8 @@ def section_controller(df: pd.DataFrame) -> list[str]:
     lines = [f"## {SECTIONS[4]}", "",
              "With the paper's isotropic gains Kp = λ² I, Kd = 2λ I the G⁺ law of §4 leaves the "
              "direction orthogonal to [g11, g21] unactuated, and gravity makes it unstable "
-             "(docs/model.md §4: one real pole ≈ +1 rad/s, independent of λ).", ""]
+             "(docs/model.md §4: one real pole at +sqrt(g1 (g1 a2 - g2 a1) / (g1² + g2²)), "
+             "+1.39 rad/s at the default parameters and M = 6 kg, independent of λ).", ""]
     iso = df[df[GAINS] == "isotropic"] if not df.empty else df
     pole = iso[POLE] if POLE in iso else pd.Series(np.nan, index=iso.index)
     if iso.empty:
