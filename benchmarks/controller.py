@@ -142,7 +142,6 @@ class TrackingController:
         self.torque_limit = float(torque_limit)
         self.mass_grid = float(mass_grid)
         self._p = params.as_array()
-        self._cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._iso = isotropic_gains(self.lam)
         self._m_lo = float(params.mass_min)
         self._m_hi = float(params.mass_max)
@@ -165,10 +164,7 @@ class TrackingController:
         if self.gains == "isotropic":
             return self._iso
         key = round(self.clip_mass(mass) / self.mass_grid)
-        if key not in self._cache:
-            grid_mass = self.clip_mass(key * self.mass_grid)
-            self._cache[key] = _lqr_gains_shared(grid_mass, self.params)
-        return self._cache[key]
+        return _lqr_gains_shared(self.clip_mass(key * self.mass_grid), self.params)
 
     def __call__(
         self,
