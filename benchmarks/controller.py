@@ -15,6 +15,7 @@ import scipy.linalg
 
 from plant import RobotParams, linearize_upright
 from plant._jit import jit
+from plant.errors import OptionError
 from plant.kernels import fg
 from plant.layout import Layout
 from plant.params import N_PARAMS
@@ -131,11 +132,11 @@ class TrackingController:
         mass_grid: float = 0.05,
     ) -> None:
         if gains not in GAINS:
-            raise ValueError(f"unknown controller gains {gains!r}; valid: {list(GAINS)}")
+            raise OptionError(f"unknown controller gains {gains!r}; valid: {list(GAINS)}")
         for name, value in (("lam", lam), ("torque_limit", torque_limit),
                             ("mass_grid", mass_grid)):
             if not math.isfinite(value) or value <= 0:
-                raise ValueError(f"controller {name} must be finite and > 0, got {value!r}")
+                raise OptionError(f"controller {name} must be finite and > 0, got {value!r}")
         self.params = params
         self.gains = gains
         self.lam = float(lam)

@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
+from plant.errors import ParameterError
 from plant.layout import Layout
 
 #: The parameter array ``p`` of the compiled kernels (:meth:`RobotParams.as_array`): one
@@ -82,17 +83,17 @@ class RobotParams:
             if f.name == "mass_min" and value is None:
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
-                raise ValueError(f"RobotParams.{f.name} must be a real number, got {value!r}")
+                raise ParameterError(f"RobotParams.{f.name} must be a real number, got {value!r}")
             if not math.isfinite(value) or value <= 0.0:
-                raise ValueError(f"RobotParams.{f.name} must be finite and > 0, got {value!r}")
+                raise ParameterError(f"RobotParams.{f.name} must be finite and > 0, got {value!r}")
         if self.mass_min is None:
             object.__setattr__(self, "mass_min", self.m_l + 0.5)
         if self.mass_min <= self.m_l:
-            raise ValueError(
+            raise ParameterError(
                 f"RobotParams.mass_min must exceed m_l = {self.m_l}, got {self.mass_min!r}"
             )
         if self.mass_max <= self.mass_min:
-            raise ValueError(
+            raise ParameterError(
                 f"RobotParams.mass_max must exceed mass_min = {self.mass_min}, "
                 f"got {self.mass_max!r}"
             )
@@ -118,5 +119,5 @@ class RobotParams:
         """Return ``mass`` as a float; raise ``ValueError`` unless finite and ``> m_l``."""
         mass = float(mass)
         if not math.isfinite(mass) or mass <= self.m_l:
-            raise ValueError(f"{name} must be finite and > m_l = {self.m_l} kg, got {mass!r}")
+            raise ParameterError(f"{name} must be finite and > m_l = {self.m_l} kg, got {mass!r}")
         return mass

@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plant.errors import ParameterError
+
 
 def _filtered_polynomial(t: np.ndarray, tau: float, order: int) -> np.ndarray:
     """Response of ``1/(tau s + 1)²`` to ``t^n/n!`` for ``n = order`` (zero for ``t < 0``).
@@ -66,15 +68,16 @@ class Reference:
     def __post_init__(self) -> None:
         for name in ("speed", "yaw_step"):
             if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"reference.{name} must be finite, got {getattr(self, name)!r}")
+                raise ParameterError(
+                    f"reference.{name} must be finite, got {getattr(self, name)!r}")
         for name in ("accel_time", "filter_tau"):
             v = getattr(self, name)
             if not math.isfinite(v) or v <= 0:
-                raise ValueError(f"reference.{name} must be finite and > 0, got {v!r}")
+                raise ParameterError(f"reference.{name} must be finite and > 0, got {v!r}")
         for name in ("cruise_time", "start", "yaw_time"):
             v = getattr(self, name)
             if not math.isfinite(v) or v < 0:
-                raise ValueError(f"reference.{name} must be finite and >= 0, got {v!r}")
+                raise ParameterError(f"reference.{name} must be finite and >= 0, got {v!r}")
 
     @property
     def distance(self) -> float:
@@ -109,7 +112,7 @@ class Reference:
     def samples(self, dt: float, n: int) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """Yield ``(q_r, q_r', q_r'')`` at ``t_k = k dt`` for ``k = 0 .. n-1``."""
         if not math.isfinite(dt) or dt <= 0:
-            raise ValueError(f"dt must be finite and > 0 s, got {dt!r}")
+            raise ParameterError(f"dt must be finite and > 0 s, got {dt!r}")
         q, qd, qdd = self.at(np.arange(n) * dt)
         for k in range(n):
             yield q[k], qd[k], qdd[k]

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from plant.errors import ParameterError
 from plant.params import RobotParams
 from plant.sim_buffer import (
     FLOAT_REGIONS,
@@ -40,7 +41,7 @@ _F64 = np.dtype(np.float64)
 def _triple(value: float | Sequence[float], name: str) -> np.ndarray:
     arr = np.broadcast_to(np.asarray(value, dtype=np.float64), (3,)).copy()
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
+        raise ParameterError(f"{name} must be finite, got {value!r}")
     return arr
 
 
@@ -89,7 +90,7 @@ class MassSchedule:
         last = -math.inf
         for i, (t, m) in enumerate(self.steps):
             if not math.isfinite(t) or t < 0 or t <= last:
-                raise ValueError(f"mass.steps[{i}] time must be >= 0 and increasing, got {t!r}")
+                raise ParameterError(f"mass.steps[{i}] time must be >= 0 and increasing, got {t!r}")
             params.check_mass(m, f"mass.steps[{i}] mass")
             last = t
 
@@ -122,10 +123,11 @@ class MassSchedule:
 
 def _whole_samples(delay: float, dt: float, name: str) -> int:
     if not math.isfinite(delay) or delay < 0:
-        raise ValueError(f"{name} must be finite and >= 0 s, got {delay!r}")
+        raise ParameterError(f"{name} must be finite and >= 0 s, got {delay!r}")
     k = round(delay / dt)
     if abs(k * dt - delay) > 1e-9 * max(1.0, delay):
-        raise ValueError(f"{name} must be a whole number of samples of dt = {dt} s, got {delay!r}")
+        raise ParameterError(
+            f"{name} must be a whole number of samples of dt = {dt} s, got {delay!r}")
     return int(k)
 
 
@@ -179,11 +181,11 @@ class Simulator:
     ) -> None:
         self.params = params if params is not None else RobotParams()
         if not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
-            raise ValueError(f"dt must be finite and > 0 s, got {dt!r}")
+            raise ParameterError(f"dt must be finite and > 0 s, got {dt!r}")
         self.dt = float(dt)
         x0 = np.asarray(x0, dtype=np.float64)
         if x0.shape != (6,) or not np.all(np.isfinite(x0)):
-            raise ValueError(f"x0 must be 6 finite numbers, got {x0!r}")
+            raise ParameterError(f"x0 must be 6 finite numbers, got {x0!r}")
         self.x0 = x0.copy()
         self.mass_schedule = mass if isinstance(mass, MassSchedule) else MassSchedule(float(mass))
         self.mass_schedule.validate(self.params)
@@ -193,14 +195,15 @@ class Simulator:
         self.output_delay_steps = _whole_samples(output_delay, self.dt, "output_delay")
         power = np.broadcast_to(np.asarray(noise_power, dtype=np.float64), (3,)).copy()
         if not np.all(np.isfinite(power)) or np.any(power < 0):
-            raise ValueError(f"noise_power must be finite and >= 0, got {noise_power!r}")
+            raise ParameterError(f"noise_power must be finite and >= 0, got {noise_power!r}")
         self.noise_power = power
         self.noise_std = np.sqrt(power / self.dt)
         self.missing_samples = frozenset(int(k) for k in missing_samples)
         if any(k < 0 for k in self.missing_samples):
-            raise ValueError(f"missing_samples must be >= 0, got {sorted(self.missing_samples)}")
+            raise ParameterError(
+                f"missing_samples must be >= 0, got {sorted(self.missing_samples)}")
         if not math.isfinite(dropout_rate) or not 0.0 <= dropout_rate < 1.0:
-            raise ValueError(f"dropout_rate must be in [0, 1), got {dropout_rate!r}")
+            raise ParameterError(f"dropout_rate must be in [0, 1), got {dropout_rate!r}")
         self.dropout_rate = float(dropout_rate)
         self._p = self.params.as_array()
         self._pack()
@@ -318,7 +321,7 @@ class Simulator:
         """:meth:`step` for any input: convert, validate, draw the next block if due."""
         u = np.asarray(u, dtype=np.float64)
         if u.shape != (2,) or not np.all(np.isfinite(u)):
-            raise ValueError(f"u must be 2 finite numbers [tau_psi, tau_delta], got {u!r}")
+            raise ParameterError(f"u must be 2 finite numbers [tau_psi, tau_delta], got {u!r}")
         if self.k + 1 >= self._iw[IW_DRAWN]:
             self._draw()
         return sim_step(self._fw, self._iw, u)

@@ -54,3 +54,18 @@ def test_a_folder_or_missing_file_is_named(tmp_path):
         load(tmp_path, SCHEMA, SuiteError, "suite")
     with pytest.raises(SuiteError, match="no such suite file"):
         load(tmp_path / "nope.toml", SCHEMA, SuiteError, "suite")
+
+
+def test_every_input_error_is_one_family_the_cli_catches():
+    from benchmarks.controller import TrackingController
+    from plant import RobotParams, Simulator
+    from plant.errors import OptionError, ParameterError, TwsbrError
+
+    with pytest.raises(ParameterError):
+        RobotParams(R=-1.0)
+    with pytest.raises(ParameterError):
+        Simulator(dt=0.001, input_delay=0.0015)
+    with pytest.raises(OptionError):
+        TrackingController(RobotParams(), "fancy")
+    for cls in (ParameterError, OptionError, CaseError, SuiteError):
+        assert issubclass(cls, InputError) and issubclass(cls, TwsbrError)
