@@ -22,7 +22,7 @@ import shutil
 import subprocess
 import sys
 import traceback
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
@@ -31,6 +31,7 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.cases import get_case
+from benchmarks.engines import open_engine, parse_scheduler
 from benchmarks.metrics import METRICS, compute_metrics
 from benchmarks.plan import Job, Plan
 from benchmarks.results import (
@@ -42,7 +43,7 @@ from benchmarks.results import (
     write_results,
 )
 from benchmarks.runner import EstimatorSpec, RunResult, simulate
-from plant.errors import ResultsError
+from plant.errors import InputError, ResultsError
 
 PACKAGES = ("twsbr-bench", "numpy", "scipy", "pandas", "filterpy", "numba", "matplotlib")
 #: Packages whose source decides the numbers of a run (hashed into every row's ``config``).
@@ -220,19 +221,35 @@ def _now() -> str:
     return datetime.now(UTC).isoformat(timespec="seconds")
 
 
+@dataclass(frozen=True)
+class _JobRunner:
+    """``run_job`` with the plan's fixed arguments: a picklable callable for any engine."""
+
+    root_seed: int
+    out: str
+    series_every: int
+
+    def __call__(self, job: Job) -> list[dict[str, Any]]:
+        return run_job(job, self.root_seed, self.out, self.series_every)
+
+
 def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: bool = True,
-             series_every: int = 10, fresh: bool = False) -> pd.DataFrame:
+             series_every: int = 10, fresh: bool = False,
+             scheduler: str | None = None) -> pd.DataFrame:
     """Run every job of ``plan`` not yet in ``out/results.csv`` and return all rows.
 
     ``fresh=True`` first discards ``results.csv``, ``manifest.json`` and ``series/`` of
-    ``out``. Raises :class:`ResultsError` for bad arguments, an ``out`` that is a file, or rows
-    in ``out`` made with other settings or code.
+    ``out``. ``scheduler`` chooses the engine (:func:`benchmarks.engines.parse_scheduler`:
+    the local process pool of ``jobs`` processes by default). Raises :class:`ResultsError`
+    for bad arguments, an ``out`` that is a file, or rows in ``out`` made with other settings
+    or code.
     """
     out = Path(out)
-    if jobs is None:
-        jobs = os.cpu_count() or 1
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise ResultsError(f"--jobs must be an integer >= 1, got {jobs!r}")
+    try:
+        engine_spec = parse_scheduler(scheduler, jobs)
+    except InputError as exc:
+        raise ResultsError(str(exc), key=exc.key, value=exc.value) from None
+    jobs = engine_spec.workers
     if series_every < 0:
         raise ResultsError(f"--series-every must be >= 0 (0: no series), got {series_every}")
     if out.exists() and not out.is_dir():
@@ -270,15 +287,10 @@ def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: 
             if bar is not None:
                 bar.update(len(rows))
 
-        if jobs == 1 or len(todo) <= 1:
-            for job in todo:
-                emit(run_job(job, plan.root_seed, str(out), series_every))
-        else:
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
-                futures = [pool.submit(run_job, job, plan.root_seed, str(out), series_every)
-                           for job in todo]
-                for fut in as_completed(futures):
-                    emit(fut.result())
+        with open_engine(engine_spec) as engine:
+            for rows in engine.map_unordered(_JobRunner(plan.root_seed, str(out), series_every),
+                                             todo):
+                emit(rows)
     if bar is not None:
         bar.close()
     df = _sorted(read_results(csv_path), plan)
