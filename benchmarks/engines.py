@@ -12,16 +12,22 @@ Engines, chosen by :func:`parse_scheduler`:
 - ``local:N``: a Dask ``LocalCluster`` of ``N`` worker processes started for the batch;
 - ``tcp://HOST:PORT``: a running Dask cluster (``dask scheduler`` and ``dask worker`` on each
   machine, or dask-jobqueue on a batch system).
+
+Runs of a fraction of a second are grouped into tasks of a few seconds (:func:`chunks`, and
+:class:`MapChunk` to run a task's items), so that the per-task overhead of an engine stays
+small and the workers still finish together.
 """
 
 from __future__ import annotations
 
 import os
+import signal
+import sys
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any, Generic, TypeVar
 
 from plant.errors import InputError
 
@@ -73,10 +79,82 @@ def parse_scheduler(scheduler: str | None, jobs: int | None = None) -> EngineSpe
                      f"got {scheduler!r}", key="scheduler", value=scheduler)
 
 
+#: A task should last about this many seconds (:func:`chunks`).
+TASK_SECONDS = 3.0
+#: ... and every worker should get at least this many tasks, so none sits idle at the end.
+TASKS_PER_WORKER = 4
+
+
+def chunks(items: Sequence[T], costs: Sequence[float], workers: int, *,
+           seconds: float = TASK_SECONDS, per_worker: int = TASKS_PER_WORKER) -> list[list[T]]:
+    """Group consecutive items into tasks of about ``seconds`` each, in order.
+
+    Parameters
+    ----------
+    items : sequence
+        What to run; every item lands in exactly one group, the order kept.
+    costs : sequence of float
+        Estimated seconds of each item (only their sums matter).
+    workers : int
+        Workers that run the tasks. With one there is nothing to balance nor any transfer to
+        amortise: every item is its own task, so each result arrives as soon as it exists.
+    seconds : float
+        Target duration of a task.
+    per_worker : int
+        Minimum tasks per worker: a group never costs more than ``1 / (per_worker *
+        workers)`` of the total, so that the last tasks are short when the others finish.
+
+    Returns
+    -------
+    list of list
+        The groups; a group holds more than one item only while its cost stays within the
+        budget ``min(seconds, total / (per_worker * workers))``.
+    """
+    if len(items) != len(costs):
+        raise ValueError(f"{len(items)} items but {len(costs)} costs")
+    if workers <= 1:
+        return [[item] for item in items]
+    budget = min(seconds, sum(costs) / (per_worker * workers))
+    groups: list[list[T]] = []
+    group: list[T] = []
+    spent = 0.0
+    for item, cost in zip(items, costs, strict=True):
+        if group and spent + cost > budget * (1 + 1e-9):  # rounding of the sum aside
+            groups.append(group)
+            group, spent = [], 0.0
+        group.append(item)
+        spent += cost
+    if group:
+        groups.append(group)
+    return groups
+
+
+@dataclass(frozen=True)
+class MapChunk(Generic[T, R]):
+    """``fn`` over the items of one group, in one task: a picklable callable for any engine.
+
+    Attributes
+    ----------
+    fn : callable
+        A picklable (module-level) function of one item.
+    """
+
+    fn: Callable[[T], R]
+
+    def __call__(self, group: Sequence[T]) -> list[R]:
+        """``[fn(item) for item in group]``."""
+        return [self.fn(item) for item in group]
+
+
 class Engine(ABC):
     """Maps a function over items on some workers; a context manager that frees them."""
 
     spec: EngineSpec
+
+    @property
+    def workers(self) -> int:
+        """Processes that run tasks at the same time (at least 1)."""
+        return max(1, self.spec.workers)
 
     @abstractmethod
     def map_unordered(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[R]:
@@ -93,8 +171,30 @@ class Engine(ABC):
         self.close()
 
 
+def _die_with_parent(parent: int) -> None:
+    """Pool initializer: on Linux, the worker gets SIGKILL as soon as the batch process dies.
+
+    Without it a pool worker outlives a batch killed with SIGKILL (it waits for work that
+    never comes). The signal follows the worker's own parent: the batch, or the fork server
+    that ends with the batch. ``parent`` is the batch's process id.
+    """
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    pr_set_pdeathsig = 1
+    ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGKILL)
+    try:
+        os.kill(parent, 0)
+    except ProcessLookupError:  # the batch died before the call above
+        os._exit(1)
+
+
 class LocalEngine(Engine):
-    """A process pool on this machine (``jobs`` processes; in-process for one)."""
+    """A process pool on this machine (``jobs`` processes; in-process for one).
+
+    The pool's workers die with the process that started them (:func:`_die_with_parent`).
+    """
 
     def __init__(self, spec: EngineSpec) -> None:
         self.spec = spec
@@ -110,7 +210,8 @@ class LocalEngine(Engine):
             for item in items:
                 yield fn(item)
             return
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with ProcessPoolExecutor(max_workers=workers, initializer=_die_with_parent,
+                                 initargs=(os.getpid(),)) as pool:
             futures = [pool.submit(fn, item) for item in items]
             for fut in as_completed(futures):
                 yield fut.result()
