@@ -8,12 +8,22 @@ mode, seeds, every controller setting and a hash of the suite's source code): a 
 plan made with other settings or other code is never taken as done, the batch stops with an
 error instead (``fresh=True`` starts over). A row cut off by a kill is dropped and run again.
 At the end the file is rewritten in plan order, so the same plan gives the same file whatever
-``jobs`` was. ``DIR/series/`` holds each run's time series (decimated) for the report;
-``DIR/manifest.json`` what was run, with which versions.
+``jobs`` or the engine was. ``DIR/series/`` holds each run's time series (decimated) for the
+report; ``DIR/manifest.json`` what was run, with which versions.
+
+The jobs run on an engine (:mod:`benchmarks.engines`: the local process pool, or Dask with
+``scheduler``). Before anything is submitted, a short run of each kind of job in the batch
+process compiles the numba kernels into the on-disk cache that the workers then load, and is
+timed: jobs are grouped into tasks of a few seconds from these times
+(:func:`benchmarks.engines.chunks`). The parent still writes every row of a task on its own
+line, in the order of the task.
 """
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import functools
 import hashlib
 import json
 import os
@@ -21,6 +31,7 @@ import platform
 import shutil
 import subprocess
 import sys
+import time
 import traceback
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -31,7 +42,7 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.cases import get_case
-from benchmarks.engines import open_engine, parse_scheduler
+from benchmarks.engines import Engine, MapChunk, chunks, open_engine, parse_scheduler
 from benchmarks.metrics import METRICS, compute_metrics
 from benchmarks.plan import Job, Plan
 from benchmarks.results import (
@@ -48,6 +59,8 @@ from plant.errors import InputError, ResultsError
 PACKAGES = ("twsbr-bench", "numpy", "scipy", "pandas", "filterpy", "numba", "matplotlib")
 #: Packages whose source decides the numbers of a run (hashed into every row's ``config``).
 CODE_PACKAGES = ("plant", "estimators", "benchmarks")
+#: Samples of the short timed runs of :func:`warm_up`.
+WARM_SAMPLES = 200
 
 
 def code_hash() -> str:
@@ -133,11 +146,15 @@ def run_job(job: Job, root_seed: int, out: str | None,
     return _rows(job, results)
 
 
-def _key_of(row: Any) -> tuple[str, str, str, int]:
+#: The key of a row: (case, estimator, mode, seed).
+Key = tuple[str, str, str, int]
+
+
+def _key_of(row: Any) -> Key:
     return str(row.case), str(row.estimator), str(row.mode), int(row.seed)
 
 
-def _repair(csv_path: Path, expected: dict[tuple[str, str, str, int], str]) -> set:
+def _repair(csv_path: Path, expected: dict[Key, str]) -> set[Key]:
     """Check the rows already in ``csv_path`` against the plan; return the keys done.
 
     A last line without its newline (a row cut off by a kill) and rows without a status or
@@ -186,7 +203,8 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def _write_manifest(out: Path, plan: Plan, started: str, ended: str | None, jobs: int) -> None:
+def _write_manifest(out: Path, plan: Plan, started: str, ended: str | None, jobs: int,
+                    engine: str) -> None:
     path = out / "manifest.json"
     controllers = {s.label: j.controller for j in plan.jobs for s in j.specs}
     previous = json.loads(path.read_text()) if path.exists() else {}
@@ -205,7 +223,7 @@ def _write_manifest(out: Path, plan: Plan, started: str, ended: str | None, jobs
         "git_commit": _git_commit(),
         "started": previous.get("started", started),
         "sessions": [*previous.get("sessions", []), {"started": started, "ended": ended,
-                                                       "jobs": jobs}],
+                                                       "jobs": jobs, "engine": engine}],
         "ended": ended,
         "machine": {"platform": platform.platform(), "processor": platform.processor(),
                     "machine": platform.machine(), "cpu_count": os.cpu_count()},
@@ -221,16 +239,117 @@ def _now() -> str:
     return datetime.now(UTC).isoformat(timespec="seconds")
 
 
+def _kind(job: Job) -> tuple[str, str, tuple[str, ...]]:
+    """What decides the code and the cost per sample of a job: case, mode and rows."""
+    return job.case_ref, job.mode, tuple(s.label for s in job.specs)
+
+
+def warm_up(jobs: list[Job], root_seed: int) -> list[float]:
+    """Run each kind of job briefly in this process; the estimated seconds of every job.
+
+    A kind is a case, a mode and the rows of a pass. Its first short run compiles the numba
+    kernels it calls, or loads them from the on-disk cache (:mod:`plant._jit`), so that the
+    workers started on this machine load them from the cache rather than each compiling them.
+    A second run of :data:`WARM_SAMPLES` samples (at most the case's) is timed; a job is
+    estimated at that time per sample times its samples. A failing run only times its
+    failure: the job itself records it in its rows.
+
+    Parameters
+    ----------
+    jobs : list of Job
+        The jobs to run.
+    root_seed : int
+        The plan's root seed.
+
+    Returns
+    -------
+    list of float
+        Estimated seconds of each job, in order (only their ratios are reliable).
+    """
+    per_sample: dict[tuple[str, str, tuple[str, ...]], float] = {}
+    samples = []
+    for job in jobs:
+        case = get_case(job.case_ref)
+        samples.append(case.n_steps + 1)
+        kind = _kind(job)
+        if kind in per_sample:
+            continue
+        short = dataclasses.replace(case, horizon=min(case.horizon, WARM_SAMPLES * case.dt))
+        elapsed = 0.0
+        for _ in range(2):  # the first compiles or loads, the second is timed
+            start = time.perf_counter()
+            with contextlib.suppress(Exception):
+                simulate(short, list(job.specs), seed=job.seed, mode=job.mode,
+                         gains=job.controller.gains, root_seed=root_seed,
+                         controller_options=job.controller.options)
+            elapsed = time.perf_counter() - start
+        per_sample[kind] = elapsed / (short.n_steps + 1)
+    return [n * per_sample[_kind(job)] for job, n in zip(jobs, samples, strict=True)]
+
+
+@functools.cache
+def _worker_code() -> str:
+    """:func:`code_hash` of the process running the jobs (computed once per process)."""
+    return code_hash()
+
+
 @dataclass(frozen=True)
 class _JobRunner:
-    """``run_job`` with the plan's fixed arguments: a picklable callable for any engine."""
+    """``run_job`` with the plan's fixed arguments: a picklable callable for any engine.
+
+    ``code`` is the batch's :func:`code_hash`: a worker running other code (a cluster
+    machine with another checkout) raises instead of writing rows the fingerprint would
+    misdescribe.
+    """
 
     root_seed: int
     out: str
     series_every: int
+    code: str
 
     def __call__(self, job: Job) -> list[dict[str, Any]]:
+        if _worker_code() != self.code:
+            raise ResultsError(
+                f"worker {platform.node()} (pid {os.getpid()}) runs other code than the batch "
+                f"(code hash {_worker_code()[:12]} != {self.code[:12]}): install the same "
+                "version of twsbr-bench on every machine of the cluster")
         return run_job(job, self.root_seed, self.out, self.series_every)
+
+
+def _run_jobs(engine: Engine, todo: list[Job], runner: _JobRunner, configs: dict[Key, str],
+              done: set[Key], csv_path: Path, progress: bool) -> None:
+    """Run ``todo`` on ``engine``; append each row to ``csv_path`` as soon as its task returns.
+
+    Rows are written one line and one flush each (a kill cuts at most the last line), and a
+    key already in ``done`` is never written again; ``done`` gets every key written.
+    """
+    costs = warm_up(todo, runner.root_seed) if engine.workers > 1 else [0.0] * len(todo)
+    groups = chunks(todo, costs, engine.workers)
+    new_file = not csv_path.exists() or csv_path.stat().st_size == 0
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=sum(len(j.specs) for j in todo), unit="run", file=sys.stderr,
+                   desc="twsbr-bench", dynamic_ncols=True)
+    try:
+        with csv_path.open("a", newline="", encoding="utf-8") as fh:
+            if new_file:
+                fh.write(",".join(COLUMNS) + "\r\n")
+            for results in engine.map_unordered(MapChunk(runner), groups):
+                for rows in results:
+                    for row in rows:
+                        key = (row["case"], row["estimator"], row["mode"], row["seed"])
+                        if key in done:
+                            continue
+                        row["config"] = configs[key]
+                        fh.write(csv_line(row))
+                        fh.flush()
+                        done.add(key)
+                    if bar is not None:
+                        bar.update(len(rows))
+    finally:
+        if bar is not None:
+            bar.close()
 
 
 def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: bool = True,
@@ -240,16 +359,17 @@ def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: 
 
     ``fresh=True`` first discards ``results.csv``, ``manifest.json`` and ``series/`` of
     ``out``. ``scheduler`` chooses the engine (:func:`benchmarks.engines.parse_scheduler`:
-    the local process pool of ``jobs`` processes by default). Raises :class:`ResultsError`
-    for bad arguments, an ``out`` that is a file, or rows in ``out`` made with other settings
-    or code.
+    the local process pool of ``jobs`` processes by default, ``local:N`` or
+    ``tcp://HOST:PORT`` for Dask); the engine is started only when there is something to
+    run. Every engine gives the same rows. Raises :class:`ResultsError` for bad arguments,
+    an ``out`` that is a file, or rows in ``out`` made with other settings or code, and
+    :class:`~plant.errors.InputError` for a scheduler that cannot be reached.
     """
     out = Path(out)
     try:
         engine_spec = parse_scheduler(scheduler, jobs)
     except InputError as exc:
         raise ResultsError(str(exc), key=exc.key, value=exc.value) from None
-    jobs = engine_spec.workers
     if series_every < 0:
         raise ResultsError(f"--series-every must be >= 0 (0: no series), got {series_every}")
     if out.exists() and not out.is_dir():
@@ -266,36 +386,17 @@ def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: 
     done = _repair(csv_path, configs)
     todo = [j for j in plan.jobs if not all(k in done for k in j.keys())]
     started = _now()
-    _write_manifest(out, plan, started, None, jobs)
-    new_file = not csv_path.exists() or csv_path.stat().st_size == 0
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=sum(len(j.specs) for j in todo), unit="run", file=sys.stderr,
-                   desc="twsbr-bench", dynamic_ncols=True)
-    with csv_path.open("a", newline="", encoding="utf-8") as fh:
-        if new_file:
-            fh.write(",".join(COLUMNS) + "\r\n")
-
-        def emit(rows: list[dict[str, Any]]) -> None:
-            for row in rows:
-                key = (row["case"], row["estimator"], row["mode"], row["seed"])
-                if key not in done:
-                    row["config"] = configs[key]
-                    fh.write(csv_line(row))  # one write per row: a kill cuts at most one
-                    fh.flush()
-            if bar is not None:
-                bar.update(len(rows))
-
+    engine_name = scheduler or "local"
+    workers = engine_spec.workers
+    if todo:
         with open_engine(engine_spec) as engine:
-            for rows in engine.map_unordered(_JobRunner(plan.root_seed, str(out), series_every),
-                                             todo):
-                emit(rows)
-    if bar is not None:
-        bar.close()
+            workers = engine.workers
+            _write_manifest(out, plan, started, None, workers, engine_name)
+            _run_jobs(engine, todo, _JobRunner(plan.root_seed, str(out), series_every, code),
+                      configs, done, csv_path, progress)
     df = _sorted(read_results(csv_path), plan)
     write_results(df, csv_path)
-    _write_manifest(out, plan, started, _now(), jobs)
+    _write_manifest(out, plan, started, _now(), workers, engine_name)
     return df
 
 
