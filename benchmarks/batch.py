@@ -33,6 +33,7 @@ import subprocess
 import sys
 import time
 import traceback
+from collections.abc import Mapping
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib import metadata
@@ -41,7 +42,7 @@ from typing import Any
 
 import pandas as pd
 
-from benchmarks.cases import get_case
+from benchmarks.cases import Case, get_case
 from benchmarks.engines import Engine, MapChunk, chunks, open_engine, parse_scheduler
 from benchmarks.metrics import METRICS, compute_metrics
 from benchmarks.plan import Job, Plan
@@ -108,8 +109,8 @@ def _rows(job: Job, results: list[RunResult]) -> list[dict[str, Any]]:
     return rows
 
 
-def run_job(job: Job, root_seed: int, out: str | None,
-            series_every: int = 10) -> list[dict[str, Any]]:
+def run_job(job: Job, root_seed: int, out: str | None, series_every: int = 10,
+            case: Case | None = None) -> list[dict[str, Any]]:
     """Run one job with its controller and return its rows (``config`` aside).
 
     Parameters
@@ -122,6 +123,8 @@ def run_job(job: Job, root_seed: int, out: str | None,
         Results folder whose ``series/`` gets each run's series; ``None``: none saved.
     series_every : int
         Save every ``series_every``-th sample (0: no series).
+    case : Case, optional
+        The job's case, loaded already; default: loaded from ``job.case_ref``.
 
     Returns
     -------
@@ -129,7 +132,7 @@ def run_job(job: Job, root_seed: int, out: str | None,
         One row per estimator of the job; any failure becomes status ``error`` rows.
     """
     try:
-        case = get_case(job.case_ref)
+        case = case or get_case(job.case_ref)
         results = simulate(case, list(job.specs), seed=job.seed, mode=job.mode,
                            gains=job.controller.gains, root_seed=root_seed,
                            controller_options=job.controller.options)
@@ -244,7 +247,7 @@ def _kind(job: Job) -> tuple[str, str, tuple[str, ...]]:
     return job.case_ref, job.mode, tuple(s.label for s in job.specs)
 
 
-def warm_up(jobs: list[Job], root_seed: int) -> list[float]:
+def warm_up(jobs: list[Job], cases: Mapping[str, Case], root_seed: int) -> list[float]:
     """Run each kind of job briefly in this process; the estimated seconds of every job.
 
     A kind is a case, a mode and the rows of a pass. Its first short run compiles the numba
@@ -258,6 +261,8 @@ def warm_up(jobs: list[Job], root_seed: int) -> list[float]:
     ----------
     jobs : list of Job
         The jobs to run.
+    cases : mapping of str to Case
+        The case of every ``job.case_ref``.
     root_seed : int
         The plan's root seed.
 
@@ -269,7 +274,7 @@ def warm_up(jobs: list[Job], root_seed: int) -> list[float]:
     per_sample: dict[tuple[str, str, tuple[str, ...]], float] = {}
     samples = []
     for job in jobs:
-        case = get_case(job.case_ref)
+        case = cases[job.case_ref]
         samples.append(case.n_steps + 1)
         kind = _kind(job)
         if kind in per_sample:
@@ -297,15 +302,18 @@ def _worker_code() -> str:
 class _JobRunner:
     """``run_job`` with the plan's fixed arguments: a picklable callable for any engine.
 
-    ``code`` is the batch's :func:`code_hash`: a worker running other code (a cluster
-    machine with another checkout) raises instead of writing rows the fingerprint would
-    misdescribe.
+    ``cases`` holds the case of every ``case_ref``, loaded by the batch: the workers read no
+    case file (a cluster machine may not have it), and a file edited during the batch does
+    not change its rows. ``code`` is the batch's :func:`code_hash`: a worker running other
+    code (a cluster machine with another checkout) raises instead of writing rows the
+    fingerprint would misdescribe.
     """
 
     root_seed: int
     out: str
     series_every: int
     code: str
+    cases: Mapping[str, Case]
 
     def __call__(self, job: Job) -> list[dict[str, Any]]:
         if _worker_code() != self.code:
@@ -313,7 +321,8 @@ class _JobRunner:
                 f"worker {platform.node()} (pid {os.getpid()}) runs other code than the batch "
                 f"(code hash {_worker_code()[:12]} != {self.code[:12]}): install the same "
                 "version of twsbr-bench on every machine of the cluster")
-        return run_job(job, self.root_seed, self.out, self.series_every)
+        return run_job(job, self.root_seed, self.out, self.series_every,
+                       self.cases[job.case_ref])
 
 
 def _run_jobs(engine: Engine, todo: list[Job], runner: _JobRunner, configs: dict[Key, str],
@@ -323,7 +332,8 @@ def _run_jobs(engine: Engine, todo: list[Job], runner: _JobRunner, configs: dict
     Rows are written one line and one flush each (a kill cuts at most the last line), and a
     key already in ``done`` is never written again; ``done`` gets every key written.
     """
-    costs = warm_up(todo, runner.root_seed) if engine.workers > 1 else [0.0] * len(todo)
+    costs = (warm_up(todo, runner.cases, runner.root_seed) if engine.workers > 1
+             else [0.0] * len(todo))
     groups = chunks(todo, costs, engine.workers)
     new_file = not csv_path.exists() or csv_path.stat().st_size == 0
     bar = None
@@ -392,8 +402,9 @@ def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: 
         with open_engine(engine_spec) as engine:
             workers = engine.workers
             _write_manifest(out, plan, started, None, workers, engine_name)
-            _run_jobs(engine, todo, _JobRunner(plan.root_seed, str(out), series_every, code),
-                      configs, done, csv_path, progress)
+            cases = {ref: get_case(ref) for ref in dict.fromkeys(j.case_ref for j in todo)}
+            runner = _JobRunner(plan.root_seed, str(out), series_every, code, cases)
+            _run_jobs(engine, todo, runner, configs, done, csv_path, progress)
     df = _sorted(read_results(csv_path), plan)
     write_results(df, csv_path)
     _write_manifest(out, plan, started, _now(), workers, engine_name)

@@ -5,9 +5,9 @@ processes=True)`` and closes it at the end; ``--scheduler tcp://HOST:PORT`` conn
 ``distributed.Client`` to a cluster started elsewhere (``dask scheduler`` and ``dask worker``
 on each machine, or dask-jobqueue) and leaves the cluster running.
 
-Each item is one task with a unique key (``pure=False``). A worker that dies mid-task loses
-nothing: the scheduler runs its tasks again on the other workers (and a task that raised is
-tried :data:`RETRIES` more times). Results are yielded as they complete
+Each item is one task with a unique key (``pure=False``, named after the function). A worker
+that dies mid-task loses nothing: the scheduler runs its tasks again on the other workers (and
+a task that raised is tried :data:`RETRIES` more times). Results are yielded as they complete
 (``distributed.as_completed``) and released at once, so the cluster holds only those in
 flight.
 
@@ -87,7 +87,8 @@ class DaskEngine(Engine):
         """
         from distributed import as_completed
 
-        futures = self._client.map(fn, list(items), pure=False, retries=RETRIES)
+        prefix = getattr(fn, "__name__", type(fn).__name__)  # not the repr of a callable
+        futures = self._client.map(fn, list(items), key=prefix, pure=False, retries=RETRIES)
         pending = {f.key: f for f in futures}
         del futures
         try:

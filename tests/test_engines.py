@@ -6,7 +6,8 @@ import time
 
 import pytest
 
-from benchmarks.batch import run_plan, warm_up
+from benchmarks.batch import _JobRunner, code_hash, run_plan, warm_up
+from benchmarks.cases import get_case
 from benchmarks.engines import (
     EngineSpec,
     LocalEngine,
@@ -145,9 +146,26 @@ def test_warm_up_costs_per_kind_of_job(tmp_path):
     case.write_text("horizon = 0.5\n")
     plan = plan_from_flags([str(case)], ["oracle", "ukf"], [], 2, ["closed", "shadow"], "lqr")
     kinds = [(j.mode, tuple(s.label for s in j.specs)) for j in plan.jobs]
-    costs = warm_up(plan.jobs, plan.root_seed)
+    costs = warm_up(plan.jobs, {str(case): get_case(str(case))}, plan.root_seed)
     assert len(costs) == len(plan.jobs) and all(c > 0 for c in costs)
     by_kind = {}
     for kind, cost in zip(kinds, costs, strict=True):
         assert by_kind.setdefault(kind, cost) == cost  # the seeds of a kind: one estimate
     assert len(by_kind) == 3  # closed oracle, closed ukf, shadow (oracle, ukf)
+
+
+def test_a_worker_on_other_code_refuses(tmp_path):
+    plan = plan_from_flags(["nominal"], ["oracle"], [], 1, ["closed"], "lqr")
+    cases = {"nominal": get_case("nominal")}
+    with pytest.raises(ResultsError, match="runs other code than the batch"):
+        _JobRunner(0, str(tmp_path), 0, "0" * 64, cases)(plan.jobs[0])
+
+
+def test_the_runner_reads_no_case_file(tmp_path):
+    path = tmp_path / "gone.toml"
+    path.write_text("horizon = 0.05\n")
+    plan = plan_from_flags([str(path)], ["oracle"], [], 1, ["closed"], "lqr")
+    runner = _JobRunner(0, str(tmp_path), 0, code_hash(), {str(path): get_case(str(path))})
+    path.unlink()
+    (row,) = runner(plan.jobs[0])
+    assert row["status"] == "ok" and row["t_end"] == pytest.approx(0.05)
