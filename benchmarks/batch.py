@@ -15,8 +15,9 @@ The jobs run on an engine (:mod:`benchmarks.engines`: the local process pool, or
 ``scheduler``). Before anything is submitted, a short run of each kind of job in the batch
 process compiles the numba kernels into the on-disk cache that the workers then load, and is
 timed: jobs are grouped into tasks of a few seconds from these times
-(:func:`benchmarks.engines.chunks`). The parent still writes every row of a task on its own
-line, in the order of the task.
+(:func:`benchmarks.engines.chunks`). Workers only compute: they get the cases loaded and send
+back the rows and series, which the batch saves, every row of a task on its own line. A
+worker needs neither the case files nor the results folder, only the same code.
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ from benchmarks.results import (
     write_results,
 )
 from benchmarks.runner import EstimatorSpec, RunResult, simulate
+from benchmarks.series import RunSeries
 from plant.errors import InputError, ResultsError
 
 PACKAGES = ("twsbr-bench", "numpy", "scipy", "pandas", "filterpy", "numba", "matplotlib")
@@ -131,6 +133,17 @@ def run_job(job: Job, root_seed: int, out: str | None, series_every: int = 10,
     list of dict
         One row per estimator of the job; any failure becomes status ``error`` rows.
     """
+    rows, results = _simulate_job(job, root_seed, case)
+    if out is not None and series_every > 0:
+        for res in results:
+            res.series.save(series_path(Path(out), job.case, res.estimator, job.mode,
+                                        job.seed), series_every)
+    return rows
+
+
+def _simulate_job(job: Job, root_seed: int,
+                  case: Case | None) -> tuple[list[dict[str, Any]], list[RunResult]]:
+    """The rows of :func:`run_job` and the runs (none when the job failed: ``error`` rows)."""
     try:
         case = case or get_case(job.case_ref)
         results = simulate(case, list(job.specs), seed=job.seed, mode=job.mode,
@@ -141,12 +154,8 @@ def run_job(job: Job, root_seed: int, out: str | None, series_every: int = 10,
         return [{"case": job.case, "estimator": s.label, "mode": job.mode, "seed": job.seed,
                  "status": "error", "message": msg, "t_end": float("nan"),
                  **{m: float("nan") for m in METRICS}, **_settings(job, s)}
-                for s in job.specs]
-    if out is not None and series_every > 0:
-        for res in results:
-            res.series.save(series_path(Path(out), job.case, res.estimator, job.mode,
-                                        job.seed), series_every)
-    return _rows(job, results)
+                for s in job.specs], []
+    return _rows(job, results), results
 
 
 #: The key of a row: (case, estimator, mode, seed).
@@ -298,40 +307,50 @@ def _worker_code() -> str:
     return code_hash()
 
 
+#: What a worker returns for one job: its rows, and the series of its runs by estimator
+#: label (every ``series_every``-th sample), which the batch saves.
+JobOutput = tuple[list[dict[str, Any]], dict[str, RunSeries]]
+
+
 @dataclass(frozen=True)
 class _JobRunner:
-    """``run_job`` with the plan's fixed arguments: a picklable callable for any engine.
+    """One job with the plan's fixed arguments: a picklable callable for any engine.
 
-    ``cases`` holds the case of every ``case_ref``, loaded by the batch: the workers read no
-    case file (a cluster machine may not have it), and a file edited during the batch does
-    not change its rows. ``code`` is the batch's :func:`code_hash`: a worker running other
-    code (a cluster machine with another checkout) raises instead of writing rows the
-    fingerprint would misdescribe.
+    The series travel back with the rows and the batch saves them: a worker on another
+    machine needs no access to the results folder. ``cases`` holds the case of every
+    ``case_ref``, loaded by the batch: the workers read no case file (a cluster machine may
+    not have it), and a file edited during the batch does not change its rows. ``code`` is
+    the batch's :func:`code_hash`: a worker running other code (a cluster machine with
+    another checkout) raises instead of writing rows the fingerprint would misdescribe.
     """
 
     root_seed: int
-    out: str
     series_every: int
     code: str
     cases: Mapping[str, Case]
 
-    def __call__(self, job: Job) -> list[dict[str, Any]]:
+    def __call__(self, job: Job) -> JobOutput:
         if _worker_code() != self.code:
             raise ResultsError(
                 f"worker {platform.node()} (pid {os.getpid()}) runs other code than the batch "
                 f"(code hash {_worker_code()[:12]} != {self.code[:12]}): install the same "
                 "version of twsbr-bench on every machine of the cluster")
-        return run_job(job, self.root_seed, self.out, self.series_every,
-                       self.cases[job.case_ref])
+        rows, results = _simulate_job(job, self.root_seed, self.cases[job.case_ref])
+        if self.series_every <= 0:
+            return rows, {}
+        return rows, {res.estimator: res.series.every(self.series_every) for res in results}
 
 
 def _run_jobs(engine: Engine, todo: list[Job], runner: _JobRunner, configs: dict[Key, str],
-              done: set[Key], csv_path: Path, progress: bool) -> None:
-    """Run ``todo`` on ``engine``; append each row to ``csv_path`` as soon as its task returns.
+              done: set[Key], out: Path, progress: bool) -> None:
+    """Run ``todo`` on ``engine``; save each row and its series as soon as its task returns.
 
-    Rows are written one line and one flush each (a kill cuts at most the last line), and a
-    key already in ``done`` is never written again; ``done`` gets every key written.
+    A row's series is saved before the row is appended to ``out/results.csv``, one line and
+    one flush each (a kill cuts at most the last line), so a row there always has its
+    series. A key already in ``done`` is never written again; ``done`` gets every key
+    written.
     """
+    csv_path = out / "results.csv"
     costs = (warm_up(todo, runner.cases, runner.root_seed) if engine.workers > 1
              else [0.0] * len(todo))
     groups = chunks(todo, costs, engine.workers)
@@ -346,11 +365,13 @@ def _run_jobs(engine: Engine, todo: list[Job], runner: _JobRunner, configs: dict
             if new_file:
                 fh.write(",".join(COLUMNS) + "\r\n")
             for results in engine.map_unordered(MapChunk(runner), groups):
-                for rows in results:
+                for rows, series in results:
                     for row in rows:
                         key = (row["case"], row["estimator"], row["mode"], row["seed"])
                         if key in done:
                             continue
+                        if key[1] in series:
+                            series[key[1]].save(series_path(out, *key))
                         row["config"] = configs[key]
                         fh.write(csv_line(row))
                         fh.flush()
@@ -403,8 +424,8 @@ def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: 
             workers = engine.workers
             _write_manifest(out, plan, started, None, workers, engine_name)
             cases = {ref: get_case(ref) for ref in dict.fromkeys(j.case_ref for j in todo)}
-            runner = _JobRunner(plan.root_seed, str(out), series_every, code, cases)
-            _run_jobs(engine, todo, runner, configs, done, csv_path, progress)
+            runner = _JobRunner(plan.root_seed, series_every, code, cases)
+            _run_jobs(engine, todo, runner, configs, done, out, progress)
     df = _sorted(read_results(csv_path), plan)
     write_results(df, csv_path)
     _write_manifest(out, plan, started, _now(), workers, engine_name)

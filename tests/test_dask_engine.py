@@ -20,7 +20,7 @@ import pytest
 
 from benchmarks.batch import run_plan
 from benchmarks.plan import load_suite
-from benchmarks.results import KEY, TIMING_COLUMNS, read_results
+from benchmarks.results import KEY, TIMING_COLUMNS, read_results, series_path
 
 pytest.importorskip("distributed")
 from distributed import Client  # noqa: E402
@@ -257,6 +257,10 @@ def test_killed_batch_resumes_without_loss(engine, suite, plan, reference, tmp_p
     finally:
         kill_group(proc)
     assert 0 < rows_written(out / "results.csv") < plan.n_rows
+    complete = (out / "results.csv").read_bytes().rsplit(b"\n", 1)[0] + b"\n"
+    (tmp_path / "complete.csv").write_bytes(complete)
+    for row in read_results(tmp_path / "complete.csv").itertuples():  # each has its series
+        assert series_path(out, row.case, row.estimator, row.mode, row.seed).exists()
     subprocess.run(cmd, env=ENV, cwd=tmp_path, check=True, timeout=DEADLINE,
                    capture_output=True)
     assert_same_rows(out, reference)

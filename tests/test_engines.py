@@ -158,14 +158,15 @@ def test_a_worker_on_other_code_refuses(tmp_path):
     plan = plan_from_flags(["nominal"], ["oracle"], [], 1, ["closed"], "lqr")
     cases = {"nominal": get_case("nominal")}
     with pytest.raises(ResultsError, match="runs other code than the batch"):
-        _JobRunner(0, str(tmp_path), 0, "0" * 64, cases)(plan.jobs[0])
+        _JobRunner(0, 0, "0" * 64, cases)(plan.jobs[0])
 
 
 def test_the_runner_reads_no_case_file(tmp_path):
     path = tmp_path / "gone.toml"
     path.write_text("horizon = 0.05\n")
     plan = plan_from_flags([str(path)], ["oracle"], [], 1, ["closed"], "lqr")
-    runner = _JobRunner(0, str(tmp_path), 0, code_hash(), {str(path): get_case(str(path))})
+    runner = _JobRunner(0, 5, code_hash(), {str(path): get_case(str(path))})
     path.unlink()
-    (row,) = runner(plan.jobs[0])
+    (row,), series = runner(plan.jobs[0])
     assert row["status"] == "ok" and row["t_end"] == pytest.approx(0.05)
+    assert list(series) == ["oracle"] and series["oracle"].n == 11  # 51 samples, every 5th
