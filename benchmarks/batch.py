@@ -62,8 +62,8 @@ from plant.errors import InputError, ResultsError
 PACKAGES = ("twsbr-bench", "numpy", "scipy", "pandas", "filterpy", "numba", "matplotlib")
 #: Packages whose source decides the numbers of a run (hashed into every row's ``config``).
 CODE_PACKAGES = ("plant", "estimators", "benchmarks")
-#: Samples of the short timed runs of :func:`warm_up`.
-WARM_SAMPLES = 200
+#: Samples of the short and the long timed runs of :func:`warm_up`.
+WARM_SAMPLES = (20, 200)
 
 
 def code_hash() -> str:
@@ -256,15 +256,31 @@ def _kind(job: Job) -> tuple[str, str, tuple[str, ...]]:
     return job.case_ref, job.mode, tuple(s.label for s in job.specs)
 
 
+def _seconds(case: Case, job: Job, root_seed: int, samples: int) -> tuple[int, float]:
+    """Samples and best time of two runs of ``job`` cut to ``samples`` (at most the case's).
+
+    A failing run only times its failure: the job itself records it in its rows.
+    """
+    short = dataclasses.replace(case, horizon=min(case.horizon, samples * case.dt))
+    best = float("inf")
+    for _ in range(2):
+        start = time.perf_counter()
+        with contextlib.suppress(Exception):
+            simulate(short, list(job.specs), seed=job.seed, mode=job.mode,
+                     gains=job.controller.gains, root_seed=root_seed,
+                     controller_options=job.controller.options)
+        best = min(best, time.perf_counter() - start)
+    return short.n_steps + 1, best
+
+
 def warm_up(jobs: list[Job], cases: Mapping[str, Case], root_seed: int) -> list[float]:
     """Run each kind of job briefly in this process; the estimated seconds of every job.
 
     A kind is a case, a mode and the rows of a pass. Its first short run compiles the numba
     kernels it calls, or loads them from the on-disk cache (:mod:`plant._jit`), so that the
     workers started on this machine load them from the cache rather than each compiling them.
-    A second run of :data:`WARM_SAMPLES` samples (at most the case's) is timed; a job is
-    estimated at that time per sample times its samples. A failing run only times its
-    failure: the job itself records it in its rows.
+    Runs of the two lengths of :data:`WARM_SAMPLES` are then timed (the best of two each): a
+    job is estimated at a setup time plus a time per sample times its samples.
 
     Parameters
     ----------
@@ -278,27 +294,25 @@ def warm_up(jobs: list[Job], cases: Mapping[str, Case], root_seed: int) -> list[
     Returns
     -------
     list of float
-        Estimated seconds of each job, in order (only their ratios are reliable).
+        Estimated seconds of each job, in order.
     """
-    per_sample: dict[tuple[str, str, tuple[str, ...]], float] = {}
+    cost: dict[tuple[str, str, tuple[str, ...]], tuple[float, float]] = {}
     samples = []
     for job in jobs:
         case = cases[job.case_ref]
         samples.append(case.n_steps + 1)
         kind = _kind(job)
-        if kind in per_sample:
+        if kind in cost:
             continue
-        short = dataclasses.replace(case, horizon=min(case.horizon, WARM_SAMPLES * case.dt))
-        elapsed = 0.0
-        for _ in range(2):  # the first compiles or loads, the second is timed
-            start = time.perf_counter()
-            with contextlib.suppress(Exception):
-                simulate(short, list(job.specs), seed=job.seed, mode=job.mode,
-                         gains=job.controller.gains, root_seed=root_seed,
-                         controller_options=job.controller.options)
-            elapsed = time.perf_counter() - start
-        per_sample[kind] = elapsed / (short.n_steps + 1)
-    return [n * per_sample[_kind(job)] for job, n in zip(jobs, samples, strict=True)]
+        _seconds(case, job, root_seed, WARM_SAMPLES[0])  # compiles or loads the kernels
+        (n_short, t_short), (n_long, t_long) = (_seconds(case, job, root_seed, n)
+                                                for n in WARM_SAMPLES)
+        per_sample = (t_long - t_short) / (n_long - n_short) if n_long > n_short else 0.0
+        if per_sample <= 0:  # a short case, or timing noise: all of it per sample
+            per_sample = t_long / n_long
+        cost[kind] = (max(t_short - n_short * per_sample, 0.0), per_sample)
+    return [cost[_kind(job)][0] + n * cost[_kind(job)][1]
+            for job, n in zip(jobs, samples, strict=True)]
 
 
 @functools.cache
