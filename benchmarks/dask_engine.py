@@ -14,8 +14,8 @@ flight.
 Numba kernels: the worker processes of a ``LocalCluster`` inherit this process's environment,
 so they load the kernels from the on-disk cache this process uses (:mod:`plant._jit`,
 ``TWSBR_NUMBA_CACHE_BASE``), which the batch fills before it submits anything. The workers of
-a remote cluster use their own cache (their machine's environment): each compiles the kernels
-once, in its first task, unless their cache folder is shared.
+a remote cluster use their own machine's cache (their environment): after a code change each
+machine compiles the kernels in its first tasks.
 """
 
 from __future__ import annotations
