@@ -17,7 +17,7 @@ noise_power = 1e-8
 
 def test_builtin_cases():
     assert case_names() == ["delay_10ms", "delay_5ms", "disturbance_noise", "mass_step",
-                            "nominal"]
+                            "noise_only", "nominal"]
     nominal = get_case("nominal")
     assert nominal.n_steps == 20000 and not nominal.stochastic
     dn = get_case("disturbance_noise")

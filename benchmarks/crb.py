@@ -1,0 +1,175 @@
+r"""The Cramér–Rao bound on the body mass from the measurements of one run (docs/model.md §8.1).
+
+With white Gaussian measurement noise ``v_k ~ N(0, R)``, ``R = diag(noise_power / dt)``, the
+known input sequence ``u_k`` and no process noise, the measurements are
+``y_k = C X_k(θ) + v_k`` with the parameter ``θ = [X(0); M]`` (7). The Fisher information of
+``θ`` from ``y_0 ... y_k`` is
+
+.. math::
+
+    J_k = \sum_{j=0}^{k} S_j^T R^{-1} S_j, \qquad
+    S_j = \frac{\partial y_j}{\partial \theta} = H Z_j, \qquad
+    Z_{j+1} = \Phi_j Z_j, \quad Z_0 = I_7,
+
+where ``Φ_j`` is the exact Jacobian of the RK4 step of the augmented model ``[X; M]`` along
+the true trajectory (:func:`estimators.augmented.augmented_rk4_with_jacobian`, the EKF's own
+Jacobian) and ``H = [I_3, 0]``. Any unbiased estimator of the mass from these data has
+``var(rhô_k) >= (J_k^{-1})_{MM}``; :func:`mass_bound_fisher` evaluates this definition.
+
+``Z_j`` grows like the open-loop pitch mode (about ``e^{4.6 t}``), so ``J_k`` loses
+conditioning within seconds. :func:`mass_bound` computes the same bound in covariance form:
+the Riccati recursion of a Kalman filter with ``Q = 0`` whose Jacobians are taken on the
+*true* trajectory (the posterior CRB recursion of Tichavský et al. [1]_ without process noise),
+started from a prior ``P_0`` so wide that it carries no information,
+
+.. math::
+
+    P_k^+ = (I - K_k H) P_k^- (I - K_k H)^T + K_k R K_k^T, \qquad
+    P_{k+1}^- = \Phi_k P_k^+ \Phi_k^T,
+
+which equals ``(J_k + P_0^{-1})^{-1}`` and tends to ``J_k^{-1}`` as ``P_0 → ∞``. The two
+agree where ``J_k`` can still be inverted (tested).
+
+The bound is exact for a case without disturbance (``noise_only``). Where the plant has an
+additive disturbance ``d(t)`` that the estimators do not know, the Jacobians are unchanged (``d``
+does not depend on the state) and the bound is that of an estimator that knows ``d``: a bound
+for the noise part only.
+
+References
+----------
+.. [1] P. Tichavský, C. H. Muravchik, A. Nehorai, "Posterior Cramér-Rao bounds for
+   discrete-time nonlinear filtering", IEEE Transactions on Signal Processing, 46(5),
+   1386–1396, 1998.
+.. [2] S. M. Kay, *Fundamentals of Statistical Signal Processing: Estimation Theory*,
+   Prentice Hall, 1993, ch. 3.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimators.augmented import augmented_params, augmented_rk4_with_jacobian
+from plant import RobotParams
+from plant.errors import InputError
+
+#: Prior std of every component of ``[X(0); M]`` in :func:`mass_bound`: wide enough that the
+#: bound does not depend on it once the data dominate (a test checks 1e3 against 1e5).
+UNINFORMATIVE_STD = 1e3
+_H = np.zeros((3, 7))
+_H[0, 0] = _H[1, 1] = _H[2, 2] = 1.0
+
+
+def _check(x: np.ndarray, u: np.ndarray, mass: np.ndarray,
+           noise_power: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    x = np.asarray(x, dtype=np.float64)
+    u = np.asarray(u, dtype=np.float64)
+    mass = np.asarray(mass, dtype=np.float64)
+    power = np.broadcast_to(np.asarray(noise_power, dtype=np.float64), (3,))
+    n = x.shape[0]
+    if x.shape != (n, 6) or u.shape[0] < n - 1 or u.shape[1:] != (2,) or mass.shape != (n,):
+        raise InputError(f"the bound needs x (n, 6), u (n - 1 or n, 2) and mass (n,), got "
+                         f"{x.shape}, {u.shape}, {mass.shape}")
+    if np.ptp(mass) != 0.0:
+        raise InputError("the Cramér–Rao bound here is for a constant mass; this run's mass "
+                         "changes (a mass step)")
+    if not np.all(power > 0):
+        raise InputError(f"the bound needs noise of power > 0 on every channel, got "
+                         f"{power.tolist()}")
+    return x, u, float(mass[0]), power
+
+
+def mass_bound(x: np.ndarray, u: np.ndarray, mass: np.ndarray, noise_power: np.ndarray,
+               dt: float, params: RobotParams,
+               prior_std: float = UNINFORMATIVE_STD) -> np.ndarray:
+    """Cramér–Rao bound on the std of the mass estimate at every sample, covariance form.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, 6)
+        The true state at ``t_k`` (full sample rate, not decimated).
+    u : ndarray, shape (n, 2) or (n - 1, 2)
+        The input applied over ``[t_k, t_{k+1})`` (no input delay).
+    mass : ndarray, shape (n,)
+        The true mass (constant).
+    noise_power : array_like, shape (3,) or scalar
+        Measurement-noise power per channel (variance ``power / dt``).
+    dt : float
+        Sample time (s).
+    params : RobotParams
+        The robot parameters of the plant.
+    prior_std : float
+        Std of the uninformative prior on ``[X(0); M]``.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        ``sqrt((J_k^{-1})_MM)`` (kg) after folding in ``y_k``.
+    """
+    x, u, m, power = _check(x, u, mass, noise_power)
+    R = np.diag(power / dt)
+    pa = augmented_params(params)
+    P = np.eye(7) * prior_std**2
+    eye = np.eye(7)
+    out = np.empty(x.shape[0])
+    z = np.empty(7)
+    z[6] = m
+    for k in range(x.shape[0]):
+        S = _H @ P @ _H.T + R
+        K = np.linalg.solve(S, _H @ P).T  # P Hᵀ S⁻¹ (S and P symmetric)
+        A = eye - K @ _H
+        P = A @ P @ A.T + K @ R @ K.T
+        P = 0.5 * (P + P.T)
+        out[k] = np.sqrt(max(P[6, 6], 0.0))
+        if k + 1 < x.shape[0]:
+            z[:6] = x[k]
+            _, Phi = augmented_rk4_with_jacobian(z, u[k], pa, dt)
+            P = Phi @ P @ Phi.T
+    return out
+
+
+def sensitivities(x: np.ndarray, u: np.ndarray, mass: float, dt: float,
+                  params: RobotParams) -> np.ndarray:
+    """``S_j = ∂y_j / ∂[X(0); M]`` (3 x 7) along the trajectory, by the variational equations.
+
+    Returns
+    -------
+    ndarray, shape (n, 3, 7)
+    """
+    pa = augmented_params(params)
+    Z = np.eye(7)
+    out = np.empty((x.shape[0], 3, 7))
+    z = np.empty(7)
+    z[6] = float(mass)
+    for k in range(x.shape[0]):
+        out[k] = Z[:3]
+        if k + 1 < x.shape[0]:
+            z[:6] = x[k]
+            _, Phi = augmented_rk4_with_jacobian(z, u[k], pa, dt)
+            Z = Phi @ Z
+    return out
+
+
+def mass_bound_fisher(x: np.ndarray, u: np.ndarray, mass: np.ndarray,
+                      noise_power: np.ndarray, dt: float, params: RobotParams) -> np.ndarray:
+    """The bound from its definition, ``sqrt((J_k^{-1})_MM)`` with ``J_k = Σ S_jᵀ R⁻¹ S_j``.
+
+    NaN while ``J_k`` is singular (fewer than three samples: ``[X(0); M]`` has 7 components
+    and each sample measures 3). Use on short horizons: ``J_k`` becomes ill-conditioned as the
+    open-loop pitch mode grows (:func:`mass_bound` is the robust form).
+    """
+    x, u, m, power = _check(x, u, mass, noise_power)
+    S = sensitivities(x, u, m, dt, params)
+    w = dt / power  # R⁻¹
+    J = np.zeros((7, 7))
+    out = np.full(x.shape[0], np.nan)
+    for k in range(x.shape[0]):
+        J += S[k].T @ (w[:, None] * S[k])
+        try:
+            L = np.linalg.cholesky(J)
+        except np.linalg.LinAlgError:
+            continue
+        e = np.zeros(7)
+        e[6] = 1.0
+        v = np.linalg.solve(L, e)  # (J⁻¹)_MM = |L⁻¹ e_M|²
+        out[k] = float(np.sqrt(v @ v))
+    return out
