@@ -36,6 +36,8 @@ from reports.tables import (
     markdown_table,
     nees_table,
     ordered,
+    paired_table,
+    ranking_table,
     shown_metrics,
     summary_table,
 )
@@ -51,7 +53,11 @@ SECTIONS: tuple[str, ...] = (
     "7. Per-case results",
     "8. Estimator consistency (NEES)",
     "9. Figures",
+    "10. Statistics over seeds (§8.2)",
 )
+#: How the cells of the summary and per-case tables are to be read.
+CI_TEXT = ("Cells are the mean over the seeds whose status is ok ± the half-width of its 95 % "
+           "Student-t confidence interval (only with several seeds; §8.2), not the std.")
 #: Units and meaning of the :class:`plant.RobotParams` fields (§1).
 PARAM_INFO: dict[str, tuple[str, str]] = {
     "m_w": ("kg", "mass of one wheel"), "R": ("m", "wheel radius"),
@@ -201,8 +207,7 @@ def section_params(manifest: Mapping[str, Any], cases: Sequence[str]) -> list[st
 def section_summary(df: pd.DataFrame) -> list[str]:
     """§3 of the report: headline metrics per case and estimator, one table per mode."""
     lines = [f"## {SECTIONS[2]}", "",
-             "Mean ± std over the seeds whose status is ok (std only with several seeds); "
-             "`ok/total` counts every run. The columns (§8):", "",
+             f"{CI_TEXT} `ok/total` counts every run. The columns (§8):", "",
              *legend(METRIC_BY_NAME[m] for m in SUMMARY), ""]
     for mode in ordered(df["mode"]):
         table = summary_table(df, mode)
@@ -306,10 +311,10 @@ def section_failed(df: pd.DataFrame) -> list[str]:
 
 
 def section_cases(df: pd.DataFrame, manifest: Mapping[str, Any]) -> list[str]:
-    """§7 of the report: every metric column, mean ± std over the ok seeds, per case and mode."""
+    """§7 of the report: every metric column, mean ± CI over the ok seeds, per case and mode."""
     lines = [f"## {SECTIONS[6]}", "",
-             "Every metric column of `results.csv` (§8): mean ± std over the seeds with status "
-             "ok. The metrics, their units and the samples they are taken over:", "",
+             f"Every metric column of `results.csv` (§8). {CI_TEXT} The metrics, their units and "
+             "the samples they are taken over:", "",
              *legend(shown_metrics(df)), ""]
     descr = {k: v.get("description", "") for k, v in case_info(manifest).items()}
     for case in ordered(df["case"]):
@@ -331,6 +336,31 @@ def section_nees(df: pd.DataFrame, store: SeriesStore) -> list[str]:
             "NEES of z = [X; M] (7 dof), averaged over the seeds at each saved sample, against "
             "the two-sided 95 % bounds of chi²(7 N) / N for N seeds (§8); a consistent filter "
             "stays inside about 95 % of the time.", "", body, ""]
+
+
+def section_statistics(df: pd.DataFrame) -> list[str]:
+    """§10 of the report: rankings and paired comparisons where a case has several seeds."""
+    lines = [f"## {SECTIONS[9]}", "",
+             "Every estimator of a (case, seed) sees the same noise, so differences between "
+             "two estimators are paired over the seeds (§8.2). Rankings: `rank: mean [95 % CI]`, "
+             "estimators whose intervals overlap share a rank. Paired comparisons: the median "
+             "of the per-seed differences a - b with its 95 % bootstrap interval and the "
+             "two-sided Wilcoxon signed-rank p-value.", ""]
+    found = False
+    for case in ordered(df["case"]):
+        for mode in ordered(df["mode"]):
+            ranking = ranking_table(df, case, mode)
+            if ranking is None:
+                continue
+            found = True
+            lines += [f"### {case}, {MODE_TITLES.get(mode, mode)}", "", "Ranking:", "",
+                      ranking, ""]
+            pairs = paired_table(df, case, mode)
+            if pairs:
+                lines += ["Paired comparisons:", "", pairs, ""]
+    if not found:
+        lines += ["No case of these results has more than one seed.", ""]
+    return lines
 
 
 def section_figures(entries: list[FigureEntry]) -> list[str]:
@@ -397,7 +427,8 @@ def build_report(results_dir: Path, out_dir: Path) -> Path:
              *section_run(df, manifest, results_dir), *section_params(manifest, cases),
              *section_summary(df), *section_claims(judged, absent),
              *section_controller(df), *section_failed(df),
-             *section_cases(df, manifest), *section_nees(df, store), *section_figures(entries)]
+             *section_cases(df, manifest), *section_nees(df, store), *section_figures(entries),
+             *section_statistics(df)]
     path = out_dir / "REPORT.md"
     path.write_text("\n".join(lines).rstrip() + "\n", encoding="utf-8")
     return path

@@ -15,6 +15,7 @@ import pandas as pd
 
 from benchmarks.metrics import METRIC_BY_NAME, METRIC_LIST, Metric
 from benchmarks.series import RunSeries
+from reports.stats import Interval, compare, mean_ci, paired_differences, rank
 
 #: Headline metrics of the summary table (§8), in column order.
 SUMMARY: tuple[str, ...] = ("track_x_rms", "psi_max", "mass_end_err_pct", "mass_final_err_pct",
@@ -102,10 +103,11 @@ def fmt(value: object, digits: int = 4) -> str:
 
 
 def mean_std(values: Iterable[float], digits: int = 4) -> str:
-    """``mean ± std`` over seeds (sample std, ``ddof = 1``); NaN values are left out.
+    """``mean ± h`` over seeds, ``h`` the half-width of the 95 % Student-t interval (§8.2).
 
-    Infinite values (a mass estimate that never settled, §8) are counted apart:
-    ``"1.2 ± 0.3 (+2 ∞)"``, or ``"∞"`` when every value is infinite.
+    NaN values are left out. Infinite values (a mass estimate that never settled, §8) are
+    counted apart: ``"1.2 ± 0.3 (+2 ∞)"``, or ``"∞"`` when every value is infinite. One
+    finite value: the value alone (no interval from one seed).
     """
     v = np.asarray([float(x) for x in values], dtype=float)
     v = v[~np.isnan(v)]
@@ -115,15 +117,75 @@ def mean_std(values: Iterable[float], digits: int = 4) -> str:
     finite = v[np.isfinite(v)]
     if finite.size == 0:
         return "∞"
-    mean = finite.mean()
-    text = fmt(mean, digits)
+    ci = mean_ci(finite)
+    text = fmt(ci.value, digits)
     if finite.size > 1:
-        std = finite.std(ddof=1)
+        half = ci.high - ci.value
         # round-off differences between identical runs are not a spread
-        text += f" ± {fmt(0.0 if std <= 1e-12 * abs(mean) else std, 2)}"
+        text += f" ± {fmt(0.0 if half <= 1e-12 * abs(ci.value) else half, 2)}"
     if n_inf:
         text += f" (+{n_inf} ∞)"
     return text
+
+
+#: The metrics of the statistics section (§8.2): mass accuracy and noise, tracking.
+STAT_METRICS = ("mass_end_err_pct", "mass_std_after10", "track_x_rms")
+
+
+def _interval_text(iv: Interval) -> str:
+    if not math.isfinite(iv.low):
+        return fmt(iv.value)
+    return f"{fmt(iv.value)} [{fmt(iv.low, 3)}, {fmt(iv.high, 3)}]"
+
+
+def ranking_table(df: pd.DataFrame, case: str, mode: str,
+                  metrics: Sequence[str] = STAT_METRICS) -> str | None:
+    """Per metric, the estimators ranked by their mean over the ok seeds (§8.2).
+
+    Cells are ``rank: mean [95 % CI]``; estimators whose intervals overlap share a rank.
+    ``None`` when (case, mode) has fewer than two seeds.
+    """
+    sub = df[(df["case"].astype(str) == case) & (df["mode"].astype(str) == mode)]
+    if sub.empty or sub["seed"].nunique() < 2:
+        return None
+    ok = sub[sub["status"].astype(str) == "ok"]
+    ests = ordered(sub["estimator"])
+    rows = []
+    for m in metrics:
+        if m not in ok:
+            continue
+        intervals = {e: mean_ci(ok.loc[ok["estimator"].astype(str) == e, m]) for e in ests}
+        ranks = dict((lab, r) for r, lab in rank(intervals, METRIC_BY_NAME[m].direction))
+        rows.append([heading(m), *(f"{ranks[e] or '—'}: {_interval_text(intervals[e])}"
+                                   for e in ests)])
+    return markdown_table(["metric", *ests], rows, ["l", *["r"] * len(ests)])
+
+
+def paired_table(df: pd.DataFrame, case: str, mode: str,
+                 metrics: Sequence[str] = STAT_METRICS) -> str | None:
+    """Every pair of estimators: median paired difference, bootstrap CI, Wilcoxon p (§8.2).
+
+    ``None`` when (case, mode) has fewer than two seeds.
+    """
+    sub = df[(df["case"].astype(str) == case) & (df["mode"].astype(str) == mode)]
+    if sub.empty or sub["seed"].nunique() < 2:
+        return None
+    ests = ordered(sub["estimator"])
+    rows = []
+    for m in metrics:
+        if m not in sub:
+            continue
+        for i, a in enumerate(ests):
+            for b in ests[i + 1:]:
+                res = compare(paired_differences(sub, case, mode, m, a, b), a, b)
+                if res.median.n == 0:
+                    continue
+                rows.append([heading(m), f"{a} - {b}", res.median.n,
+                             _interval_text(res.median), fmt(res.p_value, 2)])
+    if not rows:
+        return None
+    return markdown_table(["metric", "pair (a - b)", "seeds", "median difference [95 % CI]",
+                           "Wilcoxon p"], rows, ["l", "l", "r", "r", "r"])
 
 
 def ordered(values: Iterable[object]) -> list[str]:

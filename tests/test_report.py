@@ -330,7 +330,9 @@ def test_markdown_table_and_cells():
     assert text.splitlines() == ["| a | b |", "| :--- | ---: |", "| x\\|y | 1 |"]
     with pytest.raises(ValueError):
         markdown_table(["a", "b"], [[1]])
-    assert mean_std([1.0, 3.0]) == "2 ± 1.4"
+    # the half-width of the 95 % t interval: t(0.975, 1) * s / sqrt(2) = 12.706 * 1.414 / 1.414
+    assert mean_std([1.0, 3.0]) == "2 ± 13"
+    assert mean_std([1.0, 2.0, 3.0]) == "2 ± 2.5"  # t(0.975, 2) = 4.303, s = 1, sqrt(3)
     assert mean_std([1.0, math.inf]) == "1 (+1 ∞)"
     assert mean_std([math.inf]) == "∞" and mean_std([math.nan]) == "—"
     lo, hi = nees_bounds(1)
@@ -358,3 +360,15 @@ def test_colors_are_stable_and_png_is_deterministic(tmp_path):
         ax.legend()
         paths.append(save_figure(fig, tmp_path / name))
     assert paths[0].read_bytes() == paths[1].read_bytes()
+
+
+def test_statistics_section_ranks_and_pairs_the_estimators(report):
+    _, text = report
+    stats = section(text, 9)
+    assert "### nominal, closed loop" in stats and "Ranking:" in stats
+    assert "Paired comparisons:" in stats  # shadow mode: one pass, every estimator paired
+    shadow = stats.split("### nominal, shadow")[1]
+    # the deterministic case: both seeds identical, every paired difference exact, p = 1
+    line = next(x for x in shadow.splitlines() if "| ahgo - hgo |" in x and "x RMS" in x)
+    assert line.rstrip().endswith("| 1 |") and "| 2 |" in line
+    assert "Cells are the mean over the seeds" in section(text, 2)
