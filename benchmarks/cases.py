@@ -87,6 +87,17 @@ class Case:
     reference: Reference = field(default_factory=Reference)
     params: RobotParams = field(default_factory=RobotParams)
     source: str = ""
+    plant_params: RobotParams | None = None
+
+    @property
+    def true_params(self) -> RobotParams:
+        """The robot parameters of the plant: :attr:`plant_params`, or :attr:`params` if unset.
+
+        ``params`` is what the estimators and the controller are told (§1); a different
+        ``plant_params`` is a model mismatch (§11): the simulated robot is not the one they
+        assume.
+        """
+        return self.params if self.plant_params is None else self.plant_params
 
     @property
     def n_steps(self) -> int:
@@ -99,9 +110,9 @@ class Case:
         return any(p > 0 for p in self.noise_power) or self.dropout_rate > 0
 
     def simulator(self) -> Simulator:
-        """Build the plant of this case (§2, §7)."""
+        """Build the plant of this case (§2, §7), with :attr:`true_params` (§11)."""
         return Simulator(
-            self.params,
+            self.true_params,
             dt=self.dt,
             x0=self.x0,
             mass=self.mass,
@@ -118,7 +129,9 @@ class Case:
 
         Holds everything that decides a run of the case, so that a manifest can rebuild it:
         the plant options, the reference profile (all fields of :class:`plant.Reference`,
-        §3), the missing samples and the robot parameters (:meth:`RobotParams.to_dict`, §1).
+        §3), the missing samples and the robot parameters (:meth:`RobotParams.to_dict`, §1):
+        ``params`` those the estimators and the controller are given, ``plant_params`` those
+        of the simulated plant when they differ (a model mismatch, §11), ``None`` otherwise.
 
         Returns
         -------
@@ -138,6 +151,8 @@ class Case:
             "missing_samples": [int(k) for k in self.missing_samples],
             "reference": {k: float(v) for k, v in asdict(self.reference).items()},
             "params": self.params.to_dict(),
+            "plant_params": (None if self.plant_params is None
+                             else self.plant_params.to_dict()),
         }
 
 
