@@ -70,7 +70,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         plan = plan_from_flags(args.case, args.estimator, args.option or [], args.seeds,
                                [args.mode], args.controller_gains, args.root_seed, ctrl)
     df = run_plan(plan, args.out, jobs=args.jobs, progress=not args.quiet,
-                  series_every=args.series_every, fresh=args.fresh)
+                  series_every=args.series_every, fresh=args.fresh, scheduler=args.scheduler)
     print(summary_table(df))
     print(f"\n{len(df)} rows in {args.out}/results.csv")
     bad = df[df["status"] != "ok"]
@@ -88,14 +88,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from benchmarks.store import is_sweep_dir
     from reports.report import build_report
 
     results = Path(args.results)
-    if not (results / "results.csv").exists():
-        raise SuiteError(f"--results {results}: no results.csv there (run `twsbr-bench run`)")
+    if not (results / "results.csv").exists() and not is_sweep_dir(results):
+        raise SuiteError(f"--results {results}: no results.csv there (run `twsbr-bench run`) "
+                         "and not a sweep folder (run `twsbr-bench sweep`)")
     path = build_report(results, Path(args.out))
     print(f"report written to {path}")
     return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from benchmarks.sweep_cli import sweep_command
+
+    return sweep_command(args)
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
@@ -123,14 +131,34 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--controller-lambda", type=float, default=None,
                      help="λ of the isotropic gains Kp = λ² I, Kd = 2λ I (default 5)")
     run.add_argument("--jobs", type=int, default=None, help="processes (default: cores)")
+    run.add_argument("--scheduler", default=None, metavar="ADDR",
+                     help="engine: local:N (a Dask LocalCluster of N workers) or a Dask "
+                          "scheduler tcp://HOST:PORT (default: a local process pool)")
     run.add_argument("--series-every", type=int, default=10,
                      help="save every N-th sample of the time series (0: none)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--fresh", action="store_true",
                      help="discard the results already in --out instead of resuming")
     run.add_argument("--out", required=True, help="output folder")
+    sweep = sub.add_parser("sweep", help="a parameter sweep from a sweep file (TOML), "
+                                         "resumable, into a Parquet table")
+    sweep.add_argument("file", metavar="FILE",
+                       help="sweep file, or the name of a built-in one (benchmarks/sweeps)")
+    sweep.add_argument("--out", required=True, help="sweep folder (runs/, manifest.json)")
+    sweep.add_argument("--dry-run", action="store_true",
+                       help="expand and check, print the count and an estimated time; run "
+                            "nothing")
+    sweep.add_argument("--jobs", type=int, default=None, help="processes (default: cores)")
+    sweep.add_argument("--scheduler", default=None, metavar="ADDR",
+                       help="engine: local:N or a Dask scheduler tcp://HOST:PORT")
+    sweep.add_argument("--series-every", type=int, default=0, metavar="N",
+                       help="save every N-th sample of each run's series (default 0: none)")
+    sweep.add_argument("--fresh", action="store_true",
+                       help="discard the runs already in --out instead of resuming")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     report = sub.add_parser("report", help="markdown report with tables and figures")
-    report.add_argument("--results", required=True, help="folder written by `run`")
+    report.add_argument("--results", required=True,
+                        help="folder written by `run`, or a sweep folder of `sweep`")
     report.add_argument("--out", required=True, help="folder for REPORT.md and figures/")
     check = sub.add_parser("check", help="regression gate on estimator accuracy")
     check.add_argument("--baseline", help="baseline file (default benchmarks/baseline.toml)")
@@ -148,7 +176,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     commands = {"list": _cmd_list, "run": _cmd_run, "report": _cmd_report,
-                "check": _cmd_check}
+                "sweep": _cmd_sweep, "check": _cmd_check}
     try:
         return commands[args.command](args)
     except (TwsbrError, ValueError, OSError) as exc:

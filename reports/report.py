@@ -21,6 +21,7 @@ import pandas as pd
 
 from benchmarks.metrics import METRIC_BY_NAME
 from benchmarks.results import read_manifest, read_results
+from benchmarks.store import is_sweep_dir
 from plant import RobotParams
 from reports.claims import NOT_MEASURED, ClaimResult, NotEvaluated, evaluate_claims
 from reports.figures import FigureEntry, SeriesStore, make_figures
@@ -354,11 +355,14 @@ def section_figures(entries: list[FigureEntry]) -> list[str]:
 def build_report(results_dir: Path, out_dir: Path) -> Path:
     """Write ``out_dir/REPORT.md`` and ``out_dir/figures/*.png`` for a results folder.
 
+    A sweep folder (``twsbr-bench sweep``, §11) gets the sweep report instead
+    (:func:`reports.sweep_report.build_sweep_report`).
+
     Parameters
     ----------
     results_dir : pathlib.Path
         Folder written by ``twsbr-bench run`` (``results.csv``, ``manifest.json``,
-        ``series/``).
+        ``series/``), or a sweep folder.
     out_dir : pathlib.Path
         Output folder (created). Figures of a previous report there are replaced.
 
@@ -373,6 +377,10 @@ def build_report(results_dir: Path, out_dir: Path) -> Path:
         When ``results_dir/results.csv`` does not exist.
     """
     results_dir, out_dir = Path(results_dir), Path(out_dir)
+    if is_sweep_dir(results_dir):
+        from reports.sweep_report import build_sweep_report
+
+        return build_sweep_report(results_dir, out_dir)
     csv_path = results_dir / "results.csv"
     if not csv_path.exists():
         raise FileNotFoundError(f"{csv_path}: no results.csv in this folder")

@@ -98,8 +98,13 @@ def test_report_has_every_section(report):
 
 
 def test_the_report_code_reads_results_only():
-    """No path outside the repository; of benchmarks only the results format, metrics, series."""
-    allowed = {"benchmarks.results", "benchmarks.metrics", "benchmarks.series"}
+    """No path outside the repository; of benchmarks only the results formats, metrics, series.
+
+    The formats: ``results.csv`` of a batch (benchmarks.results) and the store of a sweep
+    (benchmarks.store).
+    """
+    allowed = {"benchmarks.results", "benchmarks.store", "benchmarks.metrics",
+               "benchmarks.series"}
     for path in Path(figures_mod.__file__).parent.glob("*.py"):
         source = path.read_text(encoding="utf-8")
         assert OUTSIDE not in source, path
