@@ -7,14 +7,20 @@
 from __future__ import annotations
 
 import functools
+import hashlib
+import inspect
+import json
 import math
-from typing import Literal
+import os
+import zipfile
+from pathlib import Path
+from typing import ClassVar, Literal
 
 import numpy as np
 import scipy.linalg
 
 from plant import RobotParams, linearize_upright
-from plant._jit import jit
+from plant._jit import cache_dir, jit
 from plant.errors import OptionError
 from plant.kernels import fg
 from plant.layout import Layout
@@ -99,6 +105,122 @@ def _lqr_gains_shared(mass: float, params: RobotParams) -> tuple[np.ndarray, np.
     return kp, kd
 
 
+#: The weights of :func:`lqr_gains` that :class:`GainTable` designs with (its defaults).
+LQR_WEIGHTS: dict[str, object] = {
+    name: par.default for name, par in inspect.signature(lqr_gains).parameters.items()
+    if par.default is not inspect.Parameter.empty}
+#: Set to ``0`` to turn the on-disk gain cache of :class:`GainTable` off.
+GAIN_CACHE_ENV = "TWSBR_GAIN_CACHE"
+
+
+@functools.cache
+def _gain_cache_folder() -> Path | None:
+    """``<numba cache folder>/lqr-gains`` (:func:`plant._jit.cache_dir`), or None when off."""
+    if os.environ.get(GAIN_CACHE_ENV, "1").strip().lower() in ("0", "false", "no", ""):
+        return None
+    return cache_dir() / "lqr-gains"
+
+
+class GainTable:
+    """The LQR gains of one (robot, mass grid) by grid key, cached in the process and on disk.
+
+    Key ``k`` stands for the grid mass ``clip(k * grid)`` (§4); its gains are those of
+    :func:`_lqr_gains_shared` there. A table is shared by every controller of the process
+    with the same parameters and grid (:meth:`shared`). Designs are also kept in one file
+    per (robot parameters, grid, LQR weights, numpy and scipy versions) in the folder
+    ``lqr-gains`` of the numba cache folder (:func:`plant._jit.cache_dir`, itself keyed by the
+    source of the plant, estimators and controller), read when the table is made and
+    rewritten atomically (temporary file, then rename) after each new design, so that a new
+    process does not redesign what an earlier one did. Set ``TWSBR_GAIN_CACHE=0`` to keep
+    everything in memory. Values read back are the designed float64 values, bit for bit.
+
+    Parameters
+    ----------
+    params : RobotParams
+        The robot (§1): its parameters and admissible mass range.
+    grid : float
+        Grid step of the mass (kg).
+    folder : path or None
+        Folder of the file; ``"default"``: ``lqr-gains`` of the numba cache folder (None when
+        ``TWSBR_GAIN_CACHE=0``); ``None``: no file.
+    """
+
+    _shared: ClassVar[dict[tuple[RobotParams, float], GainTable]] = {}
+
+    def __init__(self, params: RobotParams, grid: float, folder: Path | None | str = "default",
+                 ) -> None:
+        self.params = params
+        self.grid = float(grid)
+        self._lo, self._hi = float(params.mass_min), float(params.mass_max)
+        self._entries: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        if folder == "default":
+            folder = _gain_cache_folder()
+        #: The file of this table's designs (None: kept in memory only).
+        self.path = Path(folder) / f"{self._digest()}.npz" if folder is not None else None
+        self._entries.update(self._read())
+
+    @classmethod
+    def shared(cls, params: RobotParams, grid: float) -> GainTable:
+        """The process-wide table of ``(params, grid)``."""
+        key = (params, float(grid))
+        table = cls._shared.get(key)
+        if table is None:
+            table = cls._shared[key] = cls(params, grid)
+        return table
+
+    def mass_of(self, key: int) -> float:
+        """The grid mass of ``key``: ``key * grid`` clipped to the admissible range (kg)."""
+        return min(max(float(key * self.grid), self._lo), self._hi)
+
+    def get(self, key: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(Kp, Kd)`` of grid key ``key`` (read-only arrays, the same objects every time)."""
+        key = int(key)
+        hit = self._entries.get(key)
+        if hit is None:
+            hit = self._entries[key] = _lqr_gains_shared(self.mass_of(key), self.params)
+            self._write()
+        return hit
+
+    def _digest(self) -> str:
+        what = {"params": {k: float(v).hex() for k, v in self.params.to_dict().items()},
+                "grid": self.grid.hex(), "weights": repr(sorted(LQR_WEIGHTS.items())),
+                "numpy": np.__version__, "scipy": scipy.__version__}
+        return hashlib.sha256(json.dumps(what, sort_keys=True).encode()).hexdigest()[:24]
+
+    def _read(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        if self.path is None:
+            return {}
+        try:
+            with np.load(self.path) as data:
+                keys, kp, kd = data["keys"], data["kp"], data["kd"]
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+            return {}  # none yet, or unreadable: designed afresh (and rewritten)
+        out = {}
+        for i, key in enumerate(keys.tolist()):
+            a, b = np.array(kp[i], dtype=np.float64), np.array(kd[i], dtype=np.float64)
+            a.flags.writeable = b.flags.writeable = False
+            out[int(key)] = (a, b)
+        return out
+
+    def _write(self) -> None:
+        """Merge with what is on disk (another process may have added designs) and replace."""
+        if self.path is None:
+            return
+        for key, gains in self._read().items():
+            self._entries.setdefault(key, gains)
+        keys = sorted(self._entries)
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            with tmp.open("wb") as fh:
+                np.savez(fh, keys=np.array(keys, dtype=np.int64),
+                         kp=np.array([self._entries[k][0] for k in keys]),
+                         kd=np.array([self._entries[k][1] for k in keys]))
+            os.replace(tmp, self.path)
+        except OSError:
+            tmp.unlink(missing_ok=True)  # a read-only cache: the designs stay in memory
+
+
 def isotropic_gains(lam: float) -> tuple[np.ndarray, np.ndarray]:
     """The paper's literal gains ``Kp = λ² I``, ``Kd = 2 λ I`` (§4): they do not stabilise."""
     return np.full(3, lam * lam), np.full(3, 2.0 * lam)
@@ -149,6 +271,7 @@ class TrackingController:
         # packed constants of control_step per gain-cache key; the last key is kept at hand
         self._packed: dict[int, np.ndarray] = {}
         self._iso_packed = self._pack(self._iso)
+        self._table = GainTable.shared(params, self.mass_grid) if gains == "lqr" else None
         self._last_key: int | None = None
         self._last_packed = self._iso_packed
 
@@ -162,10 +285,25 @@ class TrackingController:
 
     def gains_at(self, mass: float) -> tuple[np.ndarray, np.ndarray]:
         """``(Kp, Kd)`` in force for the mass estimate ``mass``."""
-        if self.gains == "isotropic":
+        if self._table is None:
             return self._iso
-        key = round(self.clip_mass(mass) / self.mass_grid)
-        return _lqr_gains_shared(self.clip_mass(key * self.mass_grid), self.params)
+        return self._table.get(round(self.clip_mass(mass) / self.mass_grid))
+
+    @property
+    def isotropic_packed(self) -> np.ndarray:
+        """The :data:`CONTROL_PACK` constants of the isotropic gains (the only ones then)."""
+        return self._iso_packed
+
+    def packed_for_key(self, key: int) -> np.ndarray:
+        """The :data:`CONTROL_PACK` constants of the LQR gains of grid key ``key`` (§4).
+
+        ``key = round(m / mass_grid)`` for the clipped mass estimate ``m``; the array is
+        made once per key and controller (:class:`GainTable` for the gains).
+        """
+        c = self._packed.get(key)
+        if c is None:
+            c = self._packed[key] = self._pack(self._table.get(key))  # type: ignore[union-attr]
+        return c
 
     def __call__(
         self,
@@ -192,8 +330,6 @@ class TrackingController:
             if key == self._last_key:
                 c = self._last_packed
             else:
-                c = self._packed.get(key)
-                if c is None:
-                    c = self._packed[key] = self._pack(self.gains_at(mass))
+                c = self.packed_for_key(key)
                 self._last_key, self._last_packed = key, c
         return control_step(state, mass, q_r, qd_r, qdd_r, c)
