@@ -14,6 +14,7 @@ from __future__ import annotations
 import functools
 import inspect
 import json
+import math
 import time
 import traceback
 import zlib
@@ -24,13 +25,15 @@ from typing import Any, Literal
 import numpy as np
 
 import estimators
+from benchmarks import fastloop
 from benchmarks.cases import Case
 from benchmarks.controller import TrackingController
 from benchmarks.series import RunSeries
 from benchmarks.stability import closed_loop_eigenvalues
-from estimators.base import Estimate, Estimator, EstimatorSetup
+from estimators.base import Estimate, Estimator, EstimatorSetup, LoopKernel
 from estimators.oracle import Oracle
-from plant import RobotParams
+from plant import Reference, RobotParams, Simulator
+from plant.kernels import all_finite
 
 Mode = Literal["closed", "shadow"]
 MODES: tuple[str, ...] = ("closed", "shadow")
@@ -157,29 +160,85 @@ class RunResult:
 
 
 class _Track:
-    """Preallocated time series of one estimator."""
+    """Preallocated time series of one estimator.
 
-    def __init__(self, n: int, with_cov: bool) -> None:
+    The covariance of each estimate is kept whole (``cov``, made at the first one) and the
+    diagonal and NEES are computed from it after the run (:meth:`finish_covariance`), in one
+    batched solve instead of one per sample; the numbers are the same.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.n = n
         self.x_hat = np.full((n, 6), np.nan)
         self.mass_hat = np.full(n, np.nan)
         self.update_s = np.full(n - 1, np.nan)
-        self.cov_diag = np.full((n, 7), np.nan) if with_cov else None
-        self.nees = np.full(n, np.nan) if with_cov else None
+        self.cov: np.ndarray | None = None  # (n, 7, 7) once an estimate has a covariance
+        self.has_cov: np.ndarray | None = None
+        self.cov_diag: np.ndarray | None = None
+        self.nees: np.ndarray | None = None
         self.status = "ok"
         self.message = ""
         self.stop: int | None = None  # first sample index not recorded
 
-    def record(self, k: int, est: Estimate, truth_x: np.ndarray, truth_m: float) -> None:
-        self.x_hat[k] = est.state
-        self.mass_hat[k] = est.mass
-        if est.covariance is not None and self.cov_diag is not None:
-            P = est.covariance
-            self.cov_diag[k] = np.diag(P)
-            err = np.concatenate([est.state - truth_x, [est.mass - truth_m]])
-            try:
-                self.nees[k] = float(err @ np.linalg.solve(P, err))
-            except np.linalg.LinAlgError:
-                self.nees[k] = np.nan
+    def record(self, k: int, est: Estimate) -> bool:
+        """Record ``est`` at sample ``k``; return True when it is finite (§8)."""
+        row = self.x_hat[k]
+        row[:] = est.state
+        m = est.mass
+        self.mass_hat[k] = m
+        P = est.covariance
+        if P is not None:
+            if self.cov is None:
+                self.cov = np.full((self.n, 7, 7), np.nan)
+                self.has_cov = np.zeros(self.n, dtype=bool)
+            self.cov[k] = P
+            self.has_cov[k] = True  # type: ignore[index]
+        return all_finite(row) and math.isfinite(m)
+
+    def finish_covariance(self, x: np.ndarray, mass: np.ndarray, end: int) -> None:
+        """``cov_diag`` and ``nees`` of the samples before ``end`` that had a covariance.
+
+        ``nees_k = e_k · solve(P_k, e_k)`` with ``e_k = [X̂_k - X_k; rhô_k - M_k]``; NaN
+        where ``P_k`` is singular. The batched ``numpy.linalg.solve`` runs LAPACK's ``gesv``
+        on each ``P_k`` as the one-sample call does, and the stacked ``matmul`` of a row by a
+        column is the vector dot: the values are those of the sample-by-sample computation.
+        """
+        if self.cov is None or self.has_cov is None:
+            return  # no estimate had a covariance: the fields stay None
+        self.cov_diag = np.full((self.n, 7), np.nan)
+        self.nees = np.full(self.n, np.nan)
+        rows = np.flatnonzero(self.has_cov[:end])
+        if not rows.size:
+            return
+        P = self.cov[rows]
+        self.cov_diag[rows] = np.diagonal(P, axis1=1, axis2=2)
+        err = np.empty((rows.size, 7))
+        err[:, :6] = self.x_hat[rows] - x[rows]
+        err[:, 6] = self.mass_hat[rows] - mass[rows]
+        try:
+            sol = np.linalg.solve(P, err[:, :, None])
+            self.nees[rows] = np.matmul(err[:, None, :], sol)[:, 0, 0]
+        except np.linalg.LinAlgError:  # a singular P: sample by sample, NaN where singular
+            for j, k in enumerate(rows):
+                try:
+                    self.nees[k] = float(err[j] @ np.linalg.solve(P[j], err[j]))
+                except np.linalg.LinAlgError:
+                    self.nees[k] = np.nan
+
+
+@functools.lru_cache(maxsize=64)
+def reference_samples(reference: Reference, dt: float,
+                      n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``q_r, q_r', q_r''`` of §3 at ``t_k = k dt``, ``k < n``: arrays of shape (n, 3).
+
+    :meth:`plant.Reference.at` on ``np.arange(n) * dt``, computed once per process and
+    (reference, dt, n): every run of a case has the same reference. The arrays are
+    read-only, since the series of many runs share them.
+    """
+    out = reference.at(np.arange(n) * dt)
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 def seed_sequence(root_seed: int, case: str, seed: int) -> np.random.SeedSequence:
@@ -191,8 +250,11 @@ def seed_sequence(root_seed: int, case: str, seed: int) -> np.random.SeedSequenc
     return np.random.SeedSequence([int(root_seed), zlib.crc32(case.encode()), int(seed)])
 
 
-def _finite(est: Estimate) -> bool:
-    return bool(np.all(np.isfinite(est.state)) and np.isfinite(est.mass))
+#: Run loops of :func:`simulate`: ``auto`` takes the compiled one when it can.
+LOOPS: tuple[str, ...] = ("auto", "compiled", "python")
+#: The compiled loop times no update: :func:`simulate` replays this many samples through a
+#: fresh estimator's ``update`` to time it (§8).
+TIMING_SAMPLES = 2000
 
 
 def simulate(
@@ -204,15 +266,26 @@ def simulate(
     gains: str = "lqr",
     root_seed: int = 0,
     controller_options: Mapping[str, Any] | None = None,
+    loop: str = "auto",
 ) -> list[RunResult]:
     """Run ``specs`` on ``case`` for one ``seed`` and return one :class:`RunResult` each.
 
     ``closed`` mode takes exactly one spec, which feeds the controller; ``shadow`` mode drives
     the plant with the oracle and feeds every spec the identical stream (§6). The controller
     is ``ControllerSpec(gains, **controller_options)``.
+
+    ``loop`` chooses the run loop (§6.1): ``"compiled"`` runs the whole pass in one compiled
+    loop (:mod:`benchmarks.fastloop`; every estimator must have a loop kernel, see
+    :meth:`estimators.base.Estimator.loop_kernel`) and times the updates in a separate
+    replay of the first :data:`TIMING_SAMPLES` samples; ``"python"`` is the general loop,
+    any estimator, every update timed where it runs; ``"auto"`` (default) takes the compiled
+    loop when every estimator of the pass has a kernel. Both give the same numbers (bit for
+    bit) but the update times.
     """
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}; valid: {list(MODES)}")
+    if loop not in LOOPS:
+        raise ValueError(f"unknown loop {loop!r}; valid: {list(LOOPS)}")
     if mode == "closed" and len(specs) != 1:
         raise ValueError(f"closed mode runs one estimator at a time, got {len(specs)}")
     labels = [s.label for s in specs]
@@ -234,92 +307,209 @@ def simulate(
         if isinstance(est, Oracle):
             est.bind(truth)
         ests[spec.label] = est
-    driver: Estimator
-    if mode == "shadow":
-        driver = estimators.make("oracle", setup)
-        driver.bind(truth)  # type: ignore[attr-defined]
-    else:
-        driver = ests[labels[0]]
 
     n = case.n_steps + 1
-    t = np.arange(n) * case.dt
-    q_r, qd_r, qdd_r = case.reference.at(t)
-    x = np.full((n, 6), np.nan)
-    mass = np.full(n, np.nan)
-    u = np.full((n, 2), np.nan)
-    y_log = np.full((n, 3), np.nan)
-    tracks = {lab: _Track(n, True) for lab in labels}
-    plant_status, plant_message, stop = "ok", "", n
+    run = _Pass(n=n, t=np.arange(n) * case.dt, mode=mode, labels=labels)
+    run.q_r, run.qd_r, run.qdd_r = reference_samples(case.reference, case.dt, n)
+    tracks = run.tracks = {lab: _Track(n) for lab in labels}
 
     y = sim.reset(seed_sequence(root_seed, case.name, seed))
     current: dict[str, Estimate] = {}
     for lab, est in ests.items():
         _guarded(tracks[lab], 0, current, lab, est.reset, y)
-    drv_est = current.get(labels[0]) if mode == "closed" else driver.reset(y)
 
-    for k in range(n):
-        x[k] = sim.state
-        mass[k] = sim.mass
-        y_log[k] = y
-        for lab in labels:
-            if tracks[lab].stop is None and lab in current:
-                tracks[lab].record(k, current[lab], x[k], mass[k])
-                if not _finite(current[lab]):
-                    _end(tracks[lab], k, "diverged", f"non-finite estimate at t = {t[k]:.3f} s")
-        if not np.all(np.isfinite(x[k])) or abs(x[k, 1]) > PSI_DIVERGED:
-            plant_status = "diverged"
-            plant_message = f"|psi| > {PSI_DIVERGED} rad or non-finite state at t = {t[k]:.3f} s"
-            stop = k + 1
-            break
-        if mode == "closed":
-            if tracks[labels[0]].stop is not None:
-                stop = k + 1
-                break
-            drv_est = current[labels[0]]
-        elif k > 0:
-            drv_est = driver.update(t[k], y, u[k - 1])
-        u[k] = controller(drv_est.state, drv_est.mass, q_r[k], qd_r[k], qdd_r[k])
-        if k == n - 1:
-            break
-        y = sim.step(u[k])
-        for lab, est in ests.items():
-            tr = tracks[lab]
-            if tr.stop is not None:
-                continue
-            t0 = time.perf_counter_ns()
-            ok = _guarded(tr, k + 1, current, lab, est.update, t[k + 1], y, u[k])
-            if ok:
-                tr.update_s[k] = (time.perf_counter_ns() - t0) * 1e-9
+    kernels = [ests[lab].loop_kernel() for lab in labels]
+    compiled = fastloop.supports(kernels, controller)
+    if loop == "compiled" and not compiled:
+        raise ValueError("loop 'compiled' needs a loop kernel for every estimator "
+                         f"(labels {labels}); use loop 'auto' or 'python'")
+    if compiled and loop != "python":
+        _compiled_pass(run, sim, y, ests, kernels, controller)  # type: ignore[arg-type]
+        for spec in specs:
+            tr = tracks[spec.label]
+            if tr.stop != 0:
+                _time_updates(tr, spec, setup, run, run.end(spec.label))
+    else:
+        _python_pass(run, sim, y, ests, current, controller)
 
     results = []
     for lab in labels:
         tr = tracks[lab]
-        end = min(stop, tr.stop if tr.stop is not None else n)
+        end = run.end(lab)
         status, message = tr.status, tr.message
-        if status == "ok" and plant_status != "ok":
-            status, message = plant_status, plant_message
+        if status == "ok" and run.plant_status != "ok":
+            status, message = run.plant_status, run.plant_message
+        tr.finish_covariance(run.x, run.mass, end)
         # the covariance fields only for an estimator that gave a covariance
-        nees = tr.nees[:end] if tr.nees is not None else None
-        cov = tr.cov_diag[:end] if tr.cov_diag is not None else None
-        with_cov = nees is not None and bool(np.any(np.isfinite(nees)))
+        with_cov = tr.nees is not None and bool(np.any(np.isfinite(tr.nees[:end])))
         series = RunSeries(
-            t=t[:end], x=x[:end], mass=mass[:end], u=u[:end], y=y_log[:end],
-            x_hat=tr.x_hat[:end], mass_hat=tr.mass_hat[:end],
-            q_r=q_r[:end], qd_r=qd_r[:end], qdd_r=qdd_r[:end],
-            nees=nees if with_cov else None, cov_diag=cov if with_cov else None,
+            t=run.t[:end], x=run.x[:end], mass=run.mass[:end], u=run.u[:end],
+            y=run.y[:end], x_hat=tr.x_hat[:end], mass_hat=tr.mass_hat[:end],
+            q_r=run.q_r[:end], qd_r=run.qd_r[:end], qdd_r=run.qdd_r[:end],
+            nees=tr.nees[:end] if with_cov else None,  # type: ignore[index]
+            cov_diag=tr.cov_diag[:end] if with_cov else None,  # type: ignore[index]
         )
         results.append(RunResult(
             case=case.name, estimator=lab, seed=int(seed), mode=mode, series=series,
-            status=status, message=message, t_end=float(t[end - 1]) if end else 0.0,
+            status=status, message=message, t_end=float(run.t[end - 1]) if end else 0.0,
             update_s=tr.update_s[: max(end - 1, 0)], nan_samples=ests[lab].nan_samples,
             ctrl_pole_max_re=pole,
         ))
     return results
 
 
+class _Pass:
+    """The records of one pass: plant, reference, tracks, and where it stopped."""
+
+    def __init__(self, n: int, t: np.ndarray, mode: str, labels: list[str]) -> None:
+        self.n, self.t, self.mode, self.labels = n, t, mode, labels
+        self.x = np.full((n, 6), np.nan)
+        self.mass = np.full(n, np.nan)
+        self.u = np.full((n, 2), np.nan)
+        self.y = np.full((n, 3), np.nan)
+        self.q_r = self.qd_r = self.qdd_r = np.zeros((n, 3))
+        self.tracks: dict[str, _Track] = {}
+        self.plant_status, self.plant_message, self.stop = "ok", "", n
+
+    def end(self, lab: str) -> int:
+        """Samples of estimator ``lab``'s series."""
+        tr = self.tracks[lab]
+        return min(self.stop, tr.stop if tr.stop is not None else self.n)
+
+    def plant_diverged(self, k: int) -> None:
+        self.plant_status = "diverged"
+        self.plant_message = (f"|psi| > {PSI_DIVERGED} rad or non-finite state at "
+                              f"t = {self.t[k]:.3f} s")
+        self.stop = k + 1
+
+
+def _python_pass(run: _Pass, sim: Simulator, y: np.ndarray, ests: dict[str, Estimator],
+                 current: dict[str, Estimate], controller: TrackingController) -> None:
+    """The general loop (§6.1): any estimator, through its ``update``, every update timed."""
+    n, t, x, mass, u, y_log = run.n, run.t, run.x, run.mass, run.u, run.y
+    closed = run.mode == "closed"
+    # row views, made once: the same arrays the controller got from q_r[k], ...
+    q_rows, qd_rows, qdd_rows = list(run.q_r), list(run.qd_r), list(run.qdd_r)
+    active = [(lab, ests[lab], run.tracks[lab]) for lab in run.labels]
+    drv_track = run.tracks[run.labels[0]]
+    clock = time.perf_counter_ns
+    for k in range(n):
+        xk = sim.state
+        mk = sim.mass
+        x[k] = xk
+        mass[k] = mk
+        y_log[k] = y
+        for lab, _est, tr in active:
+            if tr.stop is None and lab in current:
+                if not tr.record(k, current[lab]):
+                    _end(tr, k, "diverged", f"non-finite estimate at t = {t[k]:.3f} s")
+        if not all_finite(xk) or abs(xk[1]) > PSI_DIVERGED:
+            run.plant_diverged(k)
+            return
+        if closed:
+            if drv_track.stop is not None:
+                run.stop = k + 1
+                return
+            drv = current[run.labels[0]]
+            u[k] = controller(drv.state, drv.mass, q_rows[k], qd_rows[k], qdd_rows[k])
+        else:  # shadow: the controller runs on the oracle, the truth (§6)
+            u[k] = controller(xk, mk, q_rows[k], qd_rows[k], qdd_rows[k])
+        if k == n - 1:
+            return
+        uk = u[k]
+        y = sim.step(uk)
+        tk = t[k + 1]
+        for lab, est, tr in active:
+            if tr.stop is not None:
+                continue
+            try:
+                t0 = clock()
+                out = est.update(tk, y, uk)
+                spent = clock() - t0
+            except Exception as exc:  # noqa: BLE001 - any estimator failure is recorded
+                _failed(tr, k + 1, exc)
+                continue
+            current[lab] = out
+            tr.update_s[k] = spent * 1e-9
+
+
+def _compiled_pass(run: _Pass, sim: Simulator, y: np.ndarray, ests: dict[str, Estimator],
+                   kernels: list[LoopKernel], controller: TrackingController) -> None:
+    """The pass in :func:`benchmarks.fastloop.run_pass` (§6.1); records into ``run``."""
+    run.y[0] = y
+    tracks = [run.tracks[lab] for lab in run.labels]
+    out = fastloop.run_pass(
+        sim, kernels, controller, closed=run.mode == "closed",
+        reference=(run.q_r, run.qd_r, run.qdd_r), x=run.x, mass=run.mass, u=run.u, y=run.y,
+        est_stop=[-1 if tr.stop is None else tr.stop for tr in tracks],
+        psi_diverged=PSI_DIVERGED)
+    run.stop = out.stop
+    if out.plant_diverged:
+        run.plant_diverged(out.stop - 1)
+    for i, (lab, tr) in enumerate(zip(run.labels, tracks, strict=True)):
+        tr.x_hat, tr.mass_hat = out.x_hat[i], out.mass_hat[i]
+        ests[lab].nan_samples += int(out.nan_count[i])
+        k = int(out.est_stop[i]) - 1
+        if tr.stop is None and k >= 0:
+            _end(tr, k, "diverged", f"non-finite estimate at t = {run.t[k]:.3f} s")
+
+
+class _Replay:
+    """The truth of a recorded run at sample ``k``, for an oracle in the timing replay."""
+
+    def __init__(self, x: np.ndarray, mass: np.ndarray) -> None:
+        self.x, self.mass, self.k = x, mass, 0
+
+    def __call__(self) -> tuple[np.ndarray, float]:
+        return self.x[self.k], float(self.mass[self.k])
+
+
+def _time_updates(tr: _Track, spec: EstimatorSpec, setup: EstimatorSetup, run: _Pass,
+                  end: int) -> None:
+    """Time a compiled pass's updates: replay its first samples through a fresh estimator.
+
+    The loop has no clock, so the §8 update times of a compiled pass are measured here: a
+    new estimator of the same spec is reset with ``y_0`` and fed the recorded
+    ``(t_k, y_k, u_{k-1})`` of the first :data:`TIMING_SAMPLES` updates (fewer if the run is
+    shorter), each call of its public ``update`` timed with ``perf_counter_ns``. Nothing of
+    the run is changed: the replayed estimator is thrown away. ``tr.update_s`` gets the times
+    of the replayed updates, NaN after them.
+    """
+    count = min(TIMING_SAMPLES, end - 1)
+    if count <= 0:
+        return
+    est = spec.build(setup)
+    replay = _Replay(run.x, run.mass)
+    if isinstance(est, Oracle):
+        est.bind(replay)
+    # the inputs as the general loop passes them: t_k a float64 scalar, y_k and u_{k-1} rows
+    ts, ys, us = list(run.t[1:count + 1]), list(run.y[1:count + 1]), list(run.u[:count])
+    spent = np.zeros(count, dtype=np.int64)
+    done = 0
+    clock = time.perf_counter_ns
+    update = est.update
+    try:
+        est.reset(run.y[0])
+        for k in range(count):
+            replay.k = k + 1
+            t0 = clock()
+            update(ts[k], ys[k], us[k])
+            spent[k] = clock() - t0
+            done = k + 1
+    except Exception:  # noqa: BLE001, S110 - the pass ran; its replay only times it
+        pass
+    tr.update_s[:done] = spent[:done] * 1e-9
+
+
 def _end(track: _Track, k: int, status: str, message: str) -> None:
     if track.stop is None:
         track.status, track.message, track.stop = status, message, k + (status == "diverged")
+
+
+def _failed(track: _Track, k: int, exc: BaseException) -> None:
+    """End ``track`` at sample ``k`` with status ``error``: the exception and where it was."""
+    last = traceback.extract_tb(exc.__traceback__)[-1]
+    _end(track, k, "error", f"{type(exc).__name__}: {exc} ({last.filename}:{last.lineno})")
 
 
 def _guarded(track: _Track, k: int, current: dict[str, Estimate], lab: str, call: Any,
@@ -328,8 +518,7 @@ def _guarded(track: _Track, k: int, current: dict[str, Estimate], lab: str, call
     try:
         est = call(*args)
     except Exception as exc:  # noqa: BLE001 - any estimator failure is recorded, not raised
-        last = traceback.extract_tb(exc.__traceback__)[-1]
-        _end(track, k, "error", f"{type(exc).__name__}: {exc} ({last.filename}:{last.lineno})")
+        _failed(track, k, exc)
         return False
     current[lab] = est
     return True

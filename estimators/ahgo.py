@@ -12,9 +12,11 @@ from estimators.base import (
     Estimate,
     Estimator,
     EstimatorSetup,
+    LoopKernel,
     as_measurement,
     initial_mass,
     initial_state,
+    update_is_own,
 )
 from estimators.highgain import HighGainOptions, high_gain_config
 from estimators.kernels import ahgo_update, work_array
@@ -112,6 +114,15 @@ class AdaptiveHighGainObserver(Estimator):
             self.nan_samples += 1
         return Estimate(state, float(mass))
 
+    def loop_kernel(self) -> LoopKernel | None:
+        """``LoopKernel("ahgo", work array)``: :meth:`update` is :func:`ahgo_update` on it (§6.1).
+
+        ``None`` when ``update`` has been replaced (then the general loop runs it).
+        """
+        if not update_is_own(self, _OWN_UPDATE):
+            return None
+        return LoopKernel("ahgo", self._w)
+
     @property
     def _z(self) -> np.ndarray:
         """``z = [X̂, Λ1, Λ2, S, rhô]`` (14), a view of the work array."""
@@ -129,3 +140,7 @@ class AdaptiveHighGainObserver(Estimator):
     def excitation(self) -> float:
         """``S``, the excitation (information) of the mass."""
         return float(self._z[Z_S])
+
+
+#: The ``update`` that :meth:`AdaptiveHighGainObserver.loop_kernel` stands for.
+_OWN_UPDATE = AdaptiveHighGainObserver.update

@@ -46,6 +46,33 @@ class Estimate(NamedTuple):
 _F64 = np.dtype(np.float64)
 
 
+class LoopKernel(NamedTuple):
+    """What a compiled run loop needs to run an estimator itself (docs/model.md §6.1).
+
+    Returned by :meth:`Estimator.loop_kernel` of the estimators whose ``update`` is one
+    compiled kernel on a work array, after :meth:`~Estimator.reset`. The loop then calls that
+    kernel on ``work`` for every sample, with the same arithmetic as ``update``, and reads the
+    estimate back from ``work``.
+
+    Attributes
+    ----------
+    kind : {"ahgo", "hgo", "oracle"}
+        Which kernel: :func:`estimators.kernels.ahgo_update` (estimate ``X̂`` and ``rhô`` in
+        the state block of ``work``), :func:`estimators.kernels.hgo_update` (``X̂`` there,
+        the fixed mass in its ``rho`` slot), or the truth of the plant (§5.4; ``work``
+        empty).
+    work : ndarray
+        The estimator's own work array (not a copy): what the kernel updates in place.
+    """
+
+    kind: str
+    work: np.ndarray
+
+
+#: Kinds of :class:`LoopKernel`.
+LOOP_KINDS: tuple[str, ...] = ("ahgo", "hgo", "oracle")
+
+
 def as_measurement(y: np.ndarray) -> np.ndarray:
     """Return ``y`` as a float64 array of shape (3,), without a copy when it is one already.
 
@@ -136,6 +163,18 @@ class Estimator(ABC):
     def update(self, t: float, y: np.ndarray, u_prev: np.ndarray) -> Estimate:
         """Fold in ``y_k`` at ``t_k = t`` after ``u_{k-1} = u_prev`` acted; return the estimate."""
 
+    def loop_kernel(self) -> LoopKernel | None:
+        """The compiled form of :meth:`update` for a whole-run loop, or ``None`` (§6.1).
+
+        ``None`` (the default) means: run this estimator through :meth:`update`, sample by
+        sample, in the general loop. An estimator that returns a :class:`LoopKernel` promises
+        that the kernel on its work array does exactly what its :meth:`update` does (same
+        operations in the same order, missing samples counted the same way), so that a run
+        gives the same numbers either way. It must return ``None`` when ``update`` has been
+        replaced (a subclass or a patch): see :func:`update_is_own`.
+        """
+        return None
+
     # helpers shared by subclasses -------------------------------------------------------------
     def _measurement(self, y: np.ndarray) -> tuple[np.ndarray, bool]:
         """Return ``(y, usable)``; a sample with any NaN is counted and flagged unusable."""
@@ -150,6 +189,16 @@ class Estimator(ABC):
         """Admissible mass range of §1."""
         p = self.setup.params
         return float(p.mass_min), float(p.mass_max)
+
+
+def update_is_own(est: Estimator, original: Any) -> bool:
+    """True when the ``update`` that ``est`` would run is still ``original``.
+
+    A :class:`LoopKernel` stands for one particular ``update``; a subclass or a test that
+    replaces it (``monkeypatch.setattr(Class, "update", ...)``, or on the instance) must
+    fall back to the general loop, which calls whatever ``update`` is in place.
+    """
+    return type(est).update is original and "update" not in vars(est)
 
 
 def mass0_option(doc: str) -> Any:

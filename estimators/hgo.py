@@ -11,9 +11,11 @@ from estimators.base import (
     Estimate,
     Estimator,
     EstimatorSetup,
+    LoopKernel,
     as_measurement,
     initial_mass,
     initial_state,
+    update_is_own,
 )
 from estimators.highgain import HighGainOptions, high_gain_config
 from estimators.kernels import hgo_update, work_array
@@ -87,3 +89,16 @@ class HighGainObserver(Estimator):
         if not ok:
             self.nan_samples += 1
         return Estimate(state, self._mass)
+
+    def loop_kernel(self) -> LoopKernel | None:
+        """``LoopKernel("hgo", work array)``: :meth:`update` is :func:`hgo_update` on it (§6.1).
+
+        ``None`` when ``update`` has been replaced (then the general loop runs it).
+        """
+        if not update_is_own(self, _OWN_UPDATE):
+            return None
+        return LoopKernel("hgo", self._w)
+
+
+#: The ``update`` that :meth:`HighGainObserver.loop_kernel` stands for.
+_OWN_UPDATE = HighGainObserver.update

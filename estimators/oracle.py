@@ -7,7 +7,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from estimators.base import Estimate, Estimator, EstimatorSetup
+from estimators.base import Estimate, Estimator, EstimatorSetup, LoopKernel, update_is_own
 from estimators.registry import register
 
 Truth = Callable[[], tuple[np.ndarray, float]]
@@ -46,3 +46,19 @@ class Oracle(Estimator):
         """Return the truth at ``t_k``."""
         self._measurement(y)
         return self._read()
+
+    def loop_kernel(self) -> LoopKernel | None:
+        """``LoopKernel("oracle", empty)``: the loop reads the truth of its own plant (§6.1).
+
+        Valid for an oracle bound to the plant that the loop advances (the runner binds it
+        so); a missing sample is counted as :meth:`update` counts it. ``None`` when
+        ``update`` or the truth read has been replaced.
+        """
+        if not update_is_own(self, _OWN_UPDATE) or type(self)._read is not _OWN_READ:
+            return None
+        return LoopKernel("oracle", np.zeros(0))
+
+
+#: The ``update`` and truth read that :meth:`Oracle.loop_kernel` stands for.
+_OWN_UPDATE = Oracle.update
+_OWN_READ = Oracle._read

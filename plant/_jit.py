@@ -30,7 +30,7 @@ PURE_PYTHON: bool = _FLAG not in ("", "0", "false", "no")
 
 _ROOT = Path(__file__).resolve().parent.parent
 #: Source folders and files whose text decides the compiled kernels (hashed into the cache key).
-KERNEL_SOURCES = ("plant", "estimators", "benchmarks/controller.py")
+KERNEL_SOURCES = ("plant", "estimators", "benchmarks/controller.py", "benchmarks/fastloop.py")
 #: Cache folders of other source trees untouched for this many days are removed.
 STALE_DAYS = 14
 

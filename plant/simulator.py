@@ -279,6 +279,17 @@ class Simulator:
         """The input that acted over the last step (after the actuator delay)."""
         return self._u_applied.copy()
 
+    @property
+    def work_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """The float and int work arrays ``(fw, iw)`` of :func:`plant.sim_buffer.sim_step`.
+
+        The arrays themselves, not copies: a compiled run loop (docs/model.md §6.1) advances
+        this plant in place with ``sim_step(fw, iw, u)``, exactly as :meth:`step` does. When
+        that returns ``None`` the loop hands the sample back to :meth:`step`, which draws the
+        next block of random numbers (or rejects a non-finite input).
+        """
+        return self._fw, self._iw
+
     # -- interface -----------------------------------------------------------------------------
     def reset(self, seed: int | np.random.SeedSequence | None = 0) -> np.ndarray:
         """Restore ``X(0) = x0``, reseed the sensor and return the first measurement ``y_0``."""
