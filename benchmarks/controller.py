@@ -315,21 +315,29 @@ class TrackingController:
     ) -> np.ndarray:
         """Return ``u = [tau_psi, tau_delta]`` for the estimate ``(state, mass)`` and reference.
 
-        Same law and gains as :func:`control_law` with :meth:`gains_at`; the LQR gains of the
-        last cache key are kept at hand so that a steady mass estimate costs one comparison.
+        Same law and gains as :func:`control_law` with :meth:`gains_at`: ``control_step`` on
+        :meth:`packed_at`.
+        """
+        mass, c = self.packed_at(mass)
+        return control_step(state, mass, q_r, qd_r, qdd_r, c)
+
+    def packed_at(self, mass: float) -> tuple[float, np.ndarray]:
+        """The mass the law uses and its :data:`CONTROL_PACK` constants, for the estimate ``mass``.
+
+        The estimate clipped to the admissible range (§1), and the packed gains of its
+        gain-cache key (LQR) or the isotropic ones; the LQR gains of the last key are kept at
+        hand so that a steady mass estimate costs one comparison.
         """
         mass = float(mass)
         if mass < self._m_lo:
             mass = self._m_lo
         elif mass > self._m_hi:
             mass = self._m_hi
-        if self.gains == "isotropic":
-            c = self._iso_packed
-        else:
-            key = round(mass / self.mass_grid)
-            if key == self._last_key:
-                c = self._last_packed
-            else:
-                c = self.packed_for_key(key)
-                self._last_key, self._last_packed = key, c
-        return control_step(state, mass, q_r, qd_r, qdd_r, c)
+        if self._table is None:
+            return mass, self._iso_packed
+        key = round(mass / self.mass_grid)
+        if key == self._last_key:
+            return mass, self._last_packed
+        c = self.packed_for_key(key)
+        self._last_key, self._last_packed = key, c
+        return mass, c

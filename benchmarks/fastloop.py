@@ -21,8 +21,9 @@ Python has:
   again at the estimator updates;
 - :data:`DONE`: the horizon is reached or the pass stopped (:data:`LS_STOP`).
 
-:func:`run_pass` is that Python side. With ``TWSBR_PURE_PYTHON=1`` the loop is plain Python
-(slow, same numbers).
+:func:`run_pass` is that Python side. :func:`plant_sample` is the plant side of one sample
+of the general loop (any estimator), the same kernels in one compiled call. With
+``TWSBR_PURE_PYTHON=1`` both are plain Python (slow, same numbers).
 """
 
 from __future__ import annotations
@@ -76,13 +77,14 @@ LS_STOP = LOOP_STATE.offset("stop")
 LS_PLANT_DIVERGED = LOOP_STATE.offset("plant_diverged")
 LS_LQR = LOOP_STATE.offset("lqr")
 LS_CLOSED = LOOP_STATE.offset("closed")
-#: The loop's float constants ``cf``: the controller's admissible mass range and grid step
-#: (§4) and the pitch bound of the divergence test (§8).
-LOOP_CONST = Layout(("mass_min", 1), ("mass_max", 1), ("grid", 1), ("psi_diverged", 1))
+#: The loop's float constants ``cf``: the controller's admissible mass range and grid step (§4).
+LOOP_CONST = Layout(("mass_min", 1), ("mass_max", 1), ("grid", 1))
 CF_MASS_MIN = LOOP_CONST.offset("mass_min")
 CF_MASS_MAX = LOOP_CONST.offset("mass_max")
 CF_GRID = LOOP_CONST.offset("grid")
-CF_PSI = LOOP_CONST.offset("psi_diverged")
+
+#: §8: a run diverges when |psi| exceeds this (rad) or a value is not finite.
+PSI_DIVERGED = 1.0
 
 ENTRY_SAMPLE, ENTRY_UPDATE = 0, 1
 #: Return codes of :func:`run_loop`.
@@ -132,7 +134,7 @@ def run_loop(fw, iw, q_r, qd_r, qdd_r, x, mass, u, y, kinds, ew, eoff, xh, mh, n
     """
     n = x.shape[0]
     n_est = kinds.shape[0]
-    m_lo, m_hi, grid, psi_max = cf[CF_MASS_MIN], cf[CF_MASS_MAX], cf[CF_GRID], cf[CF_PSI]
+    m_lo, m_hi, grid = cf[CF_MASS_MIN], cf[CF_MASS_MAX], cf[CF_GRID]
     lqr = ls[LS_LQR] != 0
     closed = ls[LS_CLOSED] != 0
     k = ls[LS_K]
@@ -163,7 +165,7 @@ def run_loop(fw, iw, q_r, qd_r, qdd_r, x, mass, u, y, kinds, ew, eoff, xh, mh, n
                     mh[i, k] = ew[off + HW_RHO]
                 if not (all_finite(xh[i, k]) and math.isfinite(mh[i, k])):
                     est_stop[i] = k + 1  # §8: diverged at t_k, this sample recorded
-            if not all_finite(x[k]) or abs(x[k, 1]) > psi_max:
+            if not all_finite(x[k]) or abs(x[k, 1]) > PSI_DIVERGED:
                 ls[LS_K] = k
                 ls[LS_STOP] = k + 1
                 ls[LS_PLANT_DIVERGED] = 1
@@ -229,6 +231,60 @@ def run_loop(fw, iw, q_r, qd_r, qdd_r, x, mass, u, y, kinds, ew, eoff, xh, mh, n
         k += 1
 
 
+#: The records of the general loop in one array ``rec`` of shape (n, :data:`RECORD` length),
+#: one row per sample: the plant state, true mass, input and measurement, and the reference.
+RECORD = Layout(("x", 6), ("mass", 1), ("u", 2), ("y", 3), ("q_r", 3), ("qd_r", 3),
+                ("qdd_r", 3))
+R_X, R_X_END = RECORD.offset("x"), RECORD.slice("x").stop
+R_MASS = RECORD.offset("mass")
+R_U, R_U_END = RECORD.offset("u"), RECORD.slice("u").stop
+R_Y, R_Y_END = RECORD.offset("y"), RECORD.slice("y").stop
+R_QR, R_QR_END = RECORD.offset("q_r"), RECORD.slice("q_r").stop
+R_QDR, R_QDR_END = RECORD.offset("qd_r"), RECORD.slice("qd_r").stop
+R_QDDR, R_QDDR_END = RECORD.offset("qdd_r"), RECORD.slice("qdd_r").stop
+#: Flags of :func:`plant_sample`: closed mode; the driving estimator has stopped.
+F_CLOSED, F_STOPPED = 1, 2
+#: Codes of :func:`plant_sample`.
+P_STEPPED, P_DIVERGED, P_STOPPED, P_LAST, P_REFUSED = 0, 1, 2, 3, 4
+
+
+@jit
+def plant_sample(fw, iw, rec, k, xh, m, c, flags):
+    """The plant side of sample ``k`` of the general loop, in one compiled call (§6.1).
+
+    Records ``X(t_k)`` and ``M(t_k)`` in ``rec[k]`` (:data:`RECORD`); returns
+    :data:`P_DIVERGED` if the plant diverged (§8), :data:`P_STOPPED` if ``flags`` has
+    :data:`F_STOPPED`; else ``u_k = control_step(X̂, m, reference, c)`` on the driving
+    estimate ``xh[k]`` (closed mode, :data:`F_CLOSED`) or the truth (shadow), with ``m`` and
+    ``c`` from :meth:`~benchmarks.controller.TrackingController.packed_at`, is recorded and,
+    unless ``k`` is the last sample (:data:`P_LAST`), the plant steps and ``y_{k+1}`` is
+    recorded in ``rec[k + 1]`` (:data:`P_STEPPED`), or the plant refused the step
+    (:data:`P_REFUSED`: the caller takes it with :meth:`plant.Simulator.step`). The same
+    kernels and order as :func:`run_loop`.
+    """
+    for j in range(6):
+        rec[k, R_X + j] = fw[FW_X + j]
+    rec[k, R_MASS] = fw[iw[IW_OFF_MASSES] + iw[IW_J_MASS]]
+    xk = rec[k, R_X:R_X_END]
+    if not all_finite(xk) or abs(rec[k, R_X + 1]) > PSI_DIVERGED:
+        return P_DIVERGED
+    if flags & F_STOPPED:
+        return P_STOPPED
+    state = xh[k] if flags & F_CLOSED else xk
+    uk = control_step(state, m, rec[k, R_QR:R_QR_END], rec[k, R_QDR:R_QDR_END],
+                      rec[k, R_QDDR:R_QDDR_END], c)
+    rec[k, R_U] = uk[0]
+    rec[k, R_U + 1] = uk[1]
+    if k == rec.shape[0] - 1:
+        return P_LAST
+    yn = sim_step(fw, iw, rec[k, R_U:R_U_END])
+    if yn is None:
+        return P_REFUSED
+    for j in range(3):
+        rec[k + 1, R_Y + j] = yn[j]
+    return P_STEPPED
+
+
 @dataclass
 class PassOutcome:
     """What :func:`run_pass` leaves: the estimate records and where the pass ended.
@@ -282,7 +338,7 @@ def supports(kernels: Sequence[LoopKernel | None], controller: TrackingControlle
 def run_pass(sim: Simulator, kernels: Sequence[LoopKernel], controller: TrackingController, *,
              closed: bool, reference: tuple[np.ndarray, np.ndarray, np.ndarray],
              x: np.ndarray, mass: np.ndarray, u: np.ndarray, y: np.ndarray,
-             est_stop: Sequence[int], psi_diverged: float) -> PassOutcome:
+             est_stop: Sequence[int]) -> PassOutcome:
     """Run one pass (§6) in :func:`run_loop`, serving its requests, after the resets.
 
     Parameters
@@ -302,8 +358,6 @@ def run_pass(sim: Simulator, kernels: Sequence[LoopKernel], controller: Tracking
         The plant records, written in place (``y[0]`` given).
     est_stop : sequence of int
         -1 per running estimator, else the first sample not recorded (0: its reset failed).
-    psi_diverged : float
-        The pitch bound of §8 (rad).
 
     Returns
     -------
@@ -330,7 +384,7 @@ def run_pass(sim: Simulator, kernels: Sequence[LoopKernel], controller: Tracking
         ls[LS_N_GAINS] = 1
     cf = LOOP_CONST.pack(mass_min=float(controller.params.mass_min),
                          mass_max=float(controller.params.mass_max),
-                         grid=controller.mass_grid, psi_diverged=psi_diverged)
+                         grid=controller.mass_grid)
     q_r, qd_r, qdd_r = (np.ascontiguousarray(r, dtype=np.float64) for r in reference)
     requests = {NEED_GAINS: 0, NEED_PLANT: 0}
     while True:

@@ -38,7 +38,7 @@ from plant.kernels import all_finite
 Mode = Literal["closed", "shadow"]
 MODES: tuple[str, ...] = ("closed", "shadow")
 #: §8: a run diverges when |psi| exceeds this (rad) or a value is not finite.
-PSI_DIVERGED = 1.0
+PSI_DIVERGED = fastloop.PSI_DIVERGED
 
 
 @dataclass(frozen=True)
@@ -309,10 +309,7 @@ def simulate(
         ests[spec.label] = est
 
     n = case.n_steps + 1
-    run = _Pass(n=n, t=np.arange(n) * case.dt, mode=mode, labels=labels)
-    run.q_r, run.qd_r, run.qdd_r = reference_samples(case.reference, case.dt, n)
-    tracks = run.tracks = {lab: _Track(n) for lab in labels}
-
+    tracks = {lab: _Track(n) for lab in labels}
     y = sim.reset(seed_sequence(root_seed, case.name, seed))
     current: dict[str, Estimate] = {}
     for lab, est in ests.items():
@@ -323,14 +320,18 @@ def simulate(
     if loop == "compiled" and not compiled:
         raise ValueError("loop 'compiled' needs a loop kernel for every estimator "
                          f"(labels {labels}); use loop 'auto' or 'python'")
-    if compiled and loop != "python":
-        _compiled_pass(run, sim, y, ests, kernels, controller)  # type: ignore[arg-type]
+    compiled = compiled and loop != "python"
+    run = _Pass(n, np.arange(n) * case.dt, mode, tracks,
+                reference_samples(case.reference, case.dt, n), packed=not compiled)
+    run.y[0] = y
+    if compiled:
+        _compiled_pass(run, sim, ests, kernels, controller)  # type: ignore[arg-type]
         for spec in specs:
             tr = tracks[spec.label]
             if tr.stop != 0:
                 _time_updates(tr, spec, setup, run, run.end(spec.label))
     else:
-        _python_pass(run, sim, y, ests, current, controller)
+        _python_pass(run, sim, ests, current, controller)
 
     results = []
     for lab in labels:
@@ -359,16 +360,32 @@ def simulate(
 
 
 class _Pass:
-    """The records of one pass: plant, reference, tracks, and where it stopped."""
+    """The records of one pass: plant, reference, tracks, and where it stopped.
 
-    def __init__(self, n: int, t: np.ndarray, mode: str, labels: list[str]) -> None:
-        self.n, self.t, self.mode, self.labels = n, t, mode, labels
-        self.x = np.full((n, 6), np.nan)
-        self.mass = np.full(n, np.nan)
-        self.u = np.full((n, 2), np.nan)
-        self.y = np.full((n, 3), np.nan)
-        self.q_r = self.qd_r = self.qdd_r = np.zeros((n, 3))
-        self.tracks: dict[str, _Track] = {}
+    ``packed``: the plant records and the reference are column blocks of one array ``rec``
+    (:data:`benchmarks.fastloop.RECORD`), as :func:`benchmarks.fastloop.plant_sample`
+    writes them; else (the compiled loop) arrays of their own.
+    """
+
+    def __init__(self, n: int, t: np.ndarray, mode: str, tracks: dict[str, _Track],
+                 reference: tuple[np.ndarray, np.ndarray, np.ndarray], packed: bool) -> None:
+        self.n, self.t, self.mode, self.tracks = n, t, mode, tracks
+        self.labels = list(tracks)
+        if packed:
+            layout = fastloop.RECORD
+            rec = self.rec = np.full((n, layout.length), np.nan)
+            blocks = {name: rec[:, layout.slice(name)] for name in layout.names}
+            for name, values in zip(("q_r", "qd_r", "qdd_r"), reference, strict=True):
+                blocks[name][:] = values
+            self.x, self.u, self.y = blocks["x"], blocks["u"], blocks["y"]
+            self.mass = blocks["mass"][:, 0]
+            self.q_r, self.qd_r, self.qdd_r = blocks["q_r"], blocks["qd_r"], blocks["qdd_r"]
+        else:
+            self.x = np.full((n, 6), np.nan)
+            self.mass = np.full(n, np.nan)
+            self.u = np.full((n, 2), np.nan)
+            self.y = np.full((n, 3), np.nan)
+            self.q_r, self.qd_r, self.qdd_r = reference
         self.plant_status, self.plant_message, self.stop = "ok", "", n
 
     def end(self, lab: str) -> int:
@@ -383,42 +400,49 @@ class _Pass:
         self.stop = k + 1
 
 
-def _python_pass(run: _Pass, sim: Simulator, y: np.ndarray, ests: dict[str, Estimator],
+def _python_pass(run: _Pass, sim: Simulator, ests: dict[str, Estimator],
                  current: dict[str, Estimate], controller: TrackingController) -> None:
-    """The general loop (§6.1): any estimator, through its ``update``, every update timed."""
-    n, t, x, mass, u, y_log = run.n, run.t, run.x, run.mass, run.u, run.y
+    """The general loop (§6.1): any estimator, through its ``update``, every update timed.
+
+    Per sample, the estimates are recorded here and the plant side (records, §8 test,
+    controller, plant step) is one compiled call, :func:`benchmarks.fastloop.plant_sample`.
+    """
+    n, t, rec = run.n, run.t, run.rec
+    fw, iw = sim.work_arrays
+    plant_sample, packed_at = fastloop.plant_sample, controller.packed_at
     closed = run.mode == "closed"
-    # row views, made once: the same arrays the controller got from q_r[k], ...
-    q_rows, qd_rows, qdd_rows = list(run.q_r), list(run.qd_r), list(run.qdd_r)
     active = [(lab, ests[lab], run.tracks[lab]) for lab in run.labels]
-    drv_track = run.tracks[run.labels[0]]
+    drv_lab = run.labels[0]
+    drv_track = run.tracks[drv_lab]
+    drv_xh = drv_track.x_hat
+    idle = controller.isotropic_packed  # any constants: unused when the driver has stopped
+    u_sl, y_sl = slice(fastloop.R_U, fastloop.R_U_END), slice(fastloop.R_Y, fastloop.R_Y_END)
     clock = time.perf_counter_ns
     for k in range(n):
-        xk = sim.state
-        mk = sim.mass
-        x[k] = xk
-        mass[k] = mk
-        y_log[k] = y
         for lab, _est, tr in active:
             if tr.stop is None and lab in current:
                 if not tr.record(k, current[lab]):
                     _end(tr, k, "diverged", f"non-finite estimate at t = {t[k]:.3f} s")
-        if not all_finite(xk) or abs(xk[1]) > PSI_DIVERGED:
-            run.plant_diverged(k)
-            return
-        if closed:
-            if drv_track.stop is not None:
+        if not closed:  # shadow: the controller runs on the oracle, the truth (§6)
+            m, c = packed_at(sim.mass)
+            flags = 0
+        elif drv_track.stop is None:
+            m, c = packed_at(current[drv_lab].mass)
+            flags = fastloop.F_CLOSED
+        else:
+            m, c, flags = 0.0, idle, fastloop.F_CLOSED | fastloop.F_STOPPED
+        code = plant_sample(fw, iw, rec, k, drv_xh, m, c, flags)
+        if code != fastloop.P_STEPPED:
+            if code == fastloop.P_DIVERGED:
+                run.plant_diverged(k)
+                return
+            if code == fastloop.P_STOPPED:
                 run.stop = k + 1
                 return
-            drv = current[run.labels[0]]
-            u[k] = controller(drv.state, drv.mass, q_rows[k], qd_rows[k], qdd_rows[k])
-        else:  # shadow: the controller runs on the oracle, the truth (§6)
-            u[k] = controller(xk, mk, q_rows[k], qd_rows[k], qdd_rows[k])
-        if k == n - 1:
-            return
-        uk = u[k]
-        y = sim.step(uk)
-        tk = t[k + 1]
+            if code == fastloop.P_LAST:
+                return
+            rec[k + 1, y_sl] = sim.step(rec[k, u_sl])  # P_REFUSED: the simulator draws
+        y, uk, tk = rec[k + 1, y_sl], rec[k, u_sl], t[k + 1]
         for lab, est, tr in active:
             if tr.stop is not None:
                 continue
@@ -433,16 +457,14 @@ def _python_pass(run: _Pass, sim: Simulator, y: np.ndarray, ests: dict[str, Esti
             tr.update_s[k] = spent * 1e-9
 
 
-def _compiled_pass(run: _Pass, sim: Simulator, y: np.ndarray, ests: dict[str, Estimator],
+def _compiled_pass(run: _Pass, sim: Simulator, ests: dict[str, Estimator],
                    kernels: list[LoopKernel], controller: TrackingController) -> None:
     """The pass in :func:`benchmarks.fastloop.run_pass` (§6.1); records into ``run``."""
-    run.y[0] = y
     tracks = [run.tracks[lab] for lab in run.labels]
     out = fastloop.run_pass(
         sim, kernels, controller, closed=run.mode == "closed",
         reference=(run.q_r, run.qd_r, run.qdd_r), x=run.x, mass=run.mass, u=run.u, y=run.y,
-        est_stop=[-1 if tr.stop is None else tr.stop for tr in tracks],
-        psi_diverged=PSI_DIVERGED)
+        est_stop=[-1 if tr.stop is None else tr.stop for tr in tracks])
     run.stop = out.stop
     if out.plant_diverged:
         run.plant_diverged(out.stop - 1)
