@@ -30,7 +30,7 @@ from benchmarks.cases import Case
 from benchmarks.controller import TrackingController
 from benchmarks.series import RunSeries
 from benchmarks.stability import closed_loop_eigenvalues
-from estimators.base import Estimate, Estimator, EstimatorSetup, LoopKernel
+from estimators.base import _F64, Estimate, Estimator, EstimatorSetup, LoopKernel
 from estimators.oracle import Oracle
 from plant import Reference, RobotParams, Simulator
 from plant.kernels import all_finite
@@ -173,7 +173,7 @@ class _Track:
         self.mass_hat = np.full(n, np.nan)
         self.update_s = np.full(n - 1, np.nan)
         self.cov: np.ndarray | None = None  # (n, 7, 7) once an estimate has a covariance
-        self.has_cov: np.ndarray | None = None
+        self.cov_rows: list[int] = []  # the samples whose estimate had one
         self.cov_diag: np.ndarray | None = None
         self.nees: np.ndarray | None = None
         self.status = "ok"
@@ -182,18 +182,19 @@ class _Track:
 
     def record(self, k: int, est: Estimate) -> bool:
         """Record ``est`` at sample ``k``; return True when it is finite (§8)."""
-        row = self.x_hat[k]
-        row[:] = est.state
-        m = est.mass
+        state, m, P = est.state, est.mass, est.covariance
+        self.x_hat[k] = state
         self.mass_hat[k] = m
-        P = est.covariance
         if P is not None:
             if self.cov is None:
                 self.cov = np.full((self.n, 7, 7), np.nan)
-                self.has_cov = np.zeros(self.n, dtype=bool)
             self.cov[k] = P
-            self.has_cov[k] = True  # type: ignore[index]
-        return all_finite(row) and math.isfinite(m)
+            self.cov_rows.append(k)
+        if type(state) is np.ndarray and state.dtype is _F64 and state.ndim == 1:
+            finite = all_finite(state)
+        else:  # any other sequence: as recorded, in float64
+            finite = all_finite(self.x_hat[k])
+        return finite and math.isfinite(m)
 
     def finish_covariance(self, x: np.ndarray, mass: np.ndarray, end: int) -> None:
         """``cov_diag`` and ``nees`` of the samples before ``end`` that had a covariance.
@@ -203,11 +204,11 @@ class _Track:
         on each ``P_k`` as the one-sample call does, and the stacked ``matmul`` of a row by a
         column is the vector dot: the values are those of the sample-by-sample computation.
         """
-        if self.cov is None or self.has_cov is None:
+        if self.cov is None:
             return  # no estimate had a covariance: the fields stay None
         self.cov_diag = np.full((self.n, 7), np.nan)
         self.nees = np.full(self.n, np.nan)
-        rows = np.flatnonzero(self.has_cov[:end])
+        rows = np.array([k for k in self.cov_rows if k < end], dtype=np.intp)
         if not rows.size:
             return
         P = self.cov[rows]
@@ -417,6 +418,7 @@ def _python_pass(run: _Pass, sim: Simulator, ests: dict[str, Estimator],
     drv_xh = drv_track.x_hat
     idle = controller.isotropic_packed  # any constants: unused when the driver has stopped
     u_sl, y_sl = slice(fastloop.R_U, fastloop.R_U_END), slice(fastloop.R_Y, fastloop.R_Y_END)
+    u_rows, y_rows = rec[:, u_sl], rec[:, y_sl]  # u_rows[k] is the view rec[k, u_sl]
     clock = time.perf_counter_ns
     for k in range(n):
         for lab, _est, tr in active:
@@ -441,8 +443,8 @@ def _python_pass(run: _Pass, sim: Simulator, ests: dict[str, Estimator],
                 return
             if code == fastloop.P_LAST:
                 return
-            rec[k + 1, y_sl] = sim.step(rec[k, u_sl])  # P_REFUSED: the simulator draws
-        y, uk, tk = rec[k + 1, y_sl], rec[k, u_sl], t[k + 1]
+            y_rows[k + 1] = sim.step(u_rows[k])  # P_REFUSED: the simulator draws
+        y, uk, tk = y_rows[k + 1], u_rows[k], t[k + 1]
         for lab, est, tr in active:
             if tr.stop is not None:
                 continue

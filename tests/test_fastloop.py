@@ -232,3 +232,46 @@ def test_pure_python_runs_the_loop_as_plain_python():
                           text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     assert "pure ok" in proc.stdout
+
+
+class _WithCovariance(HighGainObserver):
+    """An HGO that reports a covariance, singular at every 10th update, its state as a list."""
+
+    name = "hgo_cov_test"
+
+    def reset(self, y0):
+        self.calls, self.covs = 0, {}
+        return self._with_cov(super().reset(y0))
+
+    def update(self, t, y, u_prev):
+        return self._with_cov(super().update(t, y, u_prev))
+
+    def _with_cov(self, est):
+        k, self.calls = self.calls, self.calls + 1
+        P = np.zeros((7, 7)) if k % 10 == 9 else np.diag(np.arange(1.0, 8.0)) * (1 + k % 3)
+        self.covs[k] = P
+        return est._replace(state=list(est.state), covariance=P)
+
+
+def test_the_general_loop_keeps_covariances_and_solves_the_nees_per_sample(monkeypatch):
+    case = _case("disturbance_noise", 0.3)
+    made = []
+    original = EstimatorSpec.build
+
+    def build(self, setup):
+        if self.name != "hgo_cov_test":
+            return original(self, setup)
+        made.append(_WithCovariance(setup))
+        return made[-1]
+
+    monkeypatch.setattr(EstimatorSpec, "build", build)
+    run, _ = simulate(case, [EstimatorSpec("cov", "hgo_cov_test"), EstimatorSpec("hgo", "hgo")],
+                      mode="shadow")
+    assert made[0].loop_kernel() is None  # its update is its own: the general loop ran it
+    s, covs = run.series, made[0].covs
+    assert run.status == "ok" and s.nees is not None and s.cov_diag is not None
+    for k in range(s.n):
+        np.testing.assert_array_equal(s.cov_diag[k], np.diag(covs[k]))
+        err = np.concatenate([s.x_hat[k] - s.x[k], [s.mass_hat[k] - s.mass[k]]])
+        expected = np.nan if k % 10 == 9 else float(err @ np.linalg.solve(covs[k], err))
+        np.testing.assert_array_equal(s.nees[k], expected, err_msg=f"sample {k}")
