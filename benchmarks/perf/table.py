@@ -5,10 +5,12 @@ Usage::
     python -m benchmarks.perf.table .benchmarks/speed.json [--strict]
 
 prints one row per benchmark (group, name, median, min, IQR in µs, rounds), the speed-up of
-the compiled path over its pure-Python reference, and whether each target of
-:data:`TARGETS_US` (µs) and :data:`TARGETS_SPEEDUP` (x over pure Python) is met.
+the compiled path over its reference (the pure-Python path; for whole runs the general loop),
+and whether each target of :data:`TARGETS_US` (µs), :data:`TARGETS_SPEEDUP` (x over pure
+Python) and :data:`TARGETS_OVERHEAD` (loop overhead of a whole filter run) is met.
 ``--strict`` exits with status 1 when a target is missed.
-The benchmarks are those of :mod:`benchmarks.perf.test_speed` (``docs/performance.md``).
+The benchmarks are those of :mod:`benchmarks.perf.test_speed` and
+:mod:`benchmarks.perf.test_runs` (``docs/performance.md``).
 """
 
 from __future__ import annotations
@@ -26,6 +28,9 @@ TARGETS_US: dict[tuple[str, str], float] = {
     ("estimator update", "hgo"): 3.0,
     ("controller", "TrackingController.__call__"): 5.0,
     ("plant", "Simulator.step"): 2.0,
+    ("whole run", "ahgo closed 20 s"): 30_000.0,
+    ("whole run", "hgo closed 20 s"): 30_000.0,
+    ("whole run", "oracle closed 20 s"): 30_000.0,
 }
 #: Minimum speed-up of the compiled path over its pure-Python reference: (group, target) -> x.
 #: For the EKF and UKF the reference is the same filterpy filter with pure-Python callbacks.
@@ -33,7 +38,15 @@ TARGETS_SPEEDUP: dict[tuple[str, str], float] = {
     ("estimator update", "ekf"): 5.0,
     ("estimator update", "ukf"): 5.0,
 }
-GROUP_ORDER = ("estimator update", "plant", "controller", "kernels")
+#: Largest overhead of a whole run over its updates, ``(run - N median) / (N median)``
+#: (``extra_info["overhead"]`` of :func:`benchmarks.perf.test_runs.test_whole_run_filters`).
+TARGETS_OVERHEAD: dict[tuple[str, str], float] = {
+    ("whole run", "ekf closed 20 s"): 0.20,
+    ("whole run", "ukf closed 20 s"): 0.20,
+}
+#: Impl of the reference of a row's speed-up: the pure-Python path, or the general loop.
+REFERENCES = ("pure", "general")
+GROUP_ORDER = ("estimator update", "plant", "controller", "kernels", "whole run", "compile")
 
 
 def _key(bench: dict[str, Any]) -> tuple[str, str, str]:
@@ -65,23 +78,29 @@ def rows(data: dict[str, Any]) -> list[dict[str, Any]]:
     for bench in data.get("benchmarks", []):
         group, target, impl = _key(bench)
         st = bench["stats"]
+        info = bench.get("extra_info") or {}
         stats[(group, target, impl)] = {
             "group": group, "target": target, "impl": impl,
             "median": st["median"] * 1e6, "min": st["min"] * 1e6, "iqr": st["iqr"] * 1e6,
             "rounds": int(st["rounds"]), "iterations": int(st.get("iterations", 1)),
+            "overhead": info.get("overhead"), "overhead_vs_sum": info.get("overhead_vs_sum"),
         }
     out = []
     for (group, target, impl), row in stats.items():
-        pure = stats.get((group, target, "pure"))
-        row["speedup"] = (pure["median"] / row["median"]
-                          if impl == "compiled" and pure and row["median"] > 0 else None)
+        ref = next((stats[(group, target, r)] for r in REFERENCES
+                    if (group, target, r) in stats), None)
+        row["speedup"] = (ref["median"] / row["median"]
+                          if impl == "compiled" and ref and row["median"] > 0 else None)
         limit = TARGETS_US.get((group, target)) if impl == "compiled" else None
         ratio = TARGETS_SPEEDUP.get((group, target)) if impl == "compiled" else None
-        row["limit"], row["ratio_target"] = limit, ratio
+        overhead = TARGETS_OVERHEAD.get((group, target))
+        row["limit"], row["ratio_target"], row["overhead_target"] = limit, ratio, overhead
         if limit is not None:
             row["met"] = row["median"] <= limit
         elif ratio is not None and row["speedup"] is not None:
             row["met"] = row["speedup"] >= ratio
+        elif overhead is not None and row["overhead"] is not None:
+            row["met"] = row["overhead"] <= overhead
         else:
             row["met"] = None
         out.append(row)
@@ -101,7 +120,7 @@ def markdown(data: dict[str, Any]) -> str:
         f"Machine: {cpu.get('brand_raw', '?')}, {cpu.get('count', '?')} logical CPUs; "
         f"Python {py}; run {data.get('datetime', '?')}.",
         "",
-        "| group | name | path | median µs | min µs | IQR µs | rounds | compiled vs pure "
+        "| group | name | path | median µs | min µs | IQR µs | rounds | speed-up "
         "| target |",
         "|---|---|---|---:|---:|---:|---:|---:|---|",
     ]
@@ -112,6 +131,10 @@ def markdown(data: dict[str, Any]) -> str:
             verdict = f"{word} (<= {r['limit']:g} µs)"
         elif r["ratio_target"] is not None and r["met"] is not None:
             verdict = f"{word} (>= {r['ratio_target']:g}x pure)"
+        elif r["overhead_target"] is not None and r["met"] is not None:
+            verdict = (f"{word}: overhead {100 * r['overhead']:.0f} % of N x median update "
+                       f"(<= {100 * r['overhead_target']:g} %), "
+                       f"{100 * r['overhead_vs_sum']:.0f} % of their sum")
         else:
             verdict = ""
         lines.append(
@@ -119,7 +142,7 @@ def markdown(data: dict[str, Any]) -> str:
             f"| {_fmt(r['min'])} | {_fmt(r['iqr'])} | {r['rounds']} | {speed} | {verdict} |"
         )
     found = {(r["group"], r["target"]) for r in table if r["met"] is not None}
-    for group, target in (*TARGETS_US, *TARGETS_SPEEDUP):
+    for group, target in (*TARGETS_US, *TARGETS_SPEEDUP, *TARGETS_OVERHEAD):
         if (group, target) not in found:
             lines.append(f"| {group} | {target} | compiled | | | | | | not measured |")
     met = [r for r in table if r["met"]]
@@ -146,7 +169,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.strict:
         table = rows(data)
         measured = {(r["group"], r["target"]) for r in table if r["met"] is not None}
-        if any(r["met"] is False for r in table) or {*TARGETS_US, *TARGETS_SPEEDUP} - measured:
+        wanted = {*TARGETS_US, *TARGETS_SPEEDUP, *TARGETS_OVERHEAD}
+        if any(r["met"] is False for r in table) or wanted - measured:
             return 1
     return 0
 
