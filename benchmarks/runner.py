@@ -508,21 +508,26 @@ def _time_updates(tr: _Track, spec: EstimatorSpec, setup: EstimatorSetup, run: _
         est.bind(replay)
     # the inputs as the general loop passes them: t_k a float64 scalar, y_k and u_{k-1} rows
     ts, ys, us = list(run.t[1:count + 1]), list(run.y[1:count + 1]), list(run.u[:count])
-    spent = np.zeros(count, dtype=np.int64)
-    done = 0
+    spent: list[int] = []
+    keep = spent.append
     clock = time.perf_counter_ns
     update = est.update
     try:
         est.reset(run.y[0])
-        for k in range(count):
-            replay.k = k + 1
-            t0 = clock()
-            update(ts[k], ys[k], us[k])
-            spent[k] = clock() - t0
-            done = k + 1
+        if isinstance(est, Oracle):
+            for k in range(count):
+                replay.k = k + 1
+                t0 = clock()
+                update(ts[k], ys[k], us[k])
+                keep(clock() - t0)
+        else:
+            for tk, yk, uk in zip(ts, ys, us, strict=True):
+                t0 = clock()
+                update(tk, yk, uk)
+                keep(clock() - t0)
     except Exception:  # noqa: BLE001, S110 - the pass ran; its replay only times it
         pass
-    tr.update_s[:done] = spent[:done] * 1e-9
+    tr.update_s[:len(spent)] = np.array(spent, dtype=np.float64) * 1e-9
 
 
 def _end(track: _Track, k: int, status: str, message: str) -> None:
