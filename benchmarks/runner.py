@@ -1,6 +1,8 @@
 """The closed-loop runner: plant + reference + estimators + controller (docs/model.md §6, §8).
 
-One pass simulates one (case, seed). In ``closed`` mode one estimator feeds the controller;
+One pass simulates one (case, seed), in the compiled loop of :mod:`benchmarks.fastloop` when
+every estimator has a loop kernel, else in the general loop here (§6.1; the same numbers). In
+``closed`` mode one estimator feeds the controller;
 in ``shadow`` mode the controller runs on the oracle and every estimator observes the very same
 measurement and input stream (§6). A diverging run (|psi| > 1 rad or a non-finite value) ends
 with status ``diverged`` and its time; an exception inside an estimator ends that estimator's
@@ -138,7 +140,9 @@ class RunResult:
     t_end : float
         Time of the last sample (s).
     update_s : ndarray, shape (n - 1,)
-        Wall time of each estimator update (s), NaN where none was made.
+        Wall time of each call of the estimator's ``update`` (s), NaN where none was made
+        or none was timed: the compiled loop times the first :data:`TIMING_SAMPLES` in a
+        replay (§6.1, §8).
     nan_samples : int
         Measurements that were missing and not used.
     ctrl_pole_max_re : float
