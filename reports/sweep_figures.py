@@ -107,6 +107,10 @@ def curve_figure(df: pd.DataFrame, axis: str, metric: str, infos: Mapping[str, M
             band = np.isfinite(lo) & np.isfinite(hi)
             ax.fill_between(px[band], lo[band], hi[band], color=color, alpha=0.15, lw=0)
             drawn.append(med[fin])
+    if not any(v.size for v in drawn):
+        return FigureEntry(name, "", "curves",
+                           missing=f"no finite median of {metric} along {axis} (e.g. every "
+                                   "estimate never settled: ∞)")
     if log_x:
         ax.set_xscale("log")
     if not numeric:
