@@ -200,3 +200,19 @@ def test_store_layout_is_documented_in_the_spec():
     spec = (Path(__file__).resolve().parents[1] / "docs" / "model.md").read_text()
     assert "## §11 Sweeps" in spec and 'pandas.read_parquet(DIR / "runs")' in spec
     assert SweepStore(Path("DIR")).runs == Path("DIR") / "runs"
+
+
+def test_a_metric_never_finite_along_an_axis_is_skipped_with_the_reason(tmp_path):
+    import math
+
+    import pandas as pd
+
+    from reports.sweep_figures import curve_figure
+
+    df = pd.DataFrame({"estimator": ["ahgo"] * 6, "status": ["ok"] * 6,
+                       "sensor.noise_power": [1e-10, 1e-9, 1e-8] * 2, "seed": [0] * 3 + [1] * 3,
+                       "mass_settle_s": [math.inf] * 6})
+    infos = {"sensor.noise_power": {"column_type": "float64", "log": True}}
+    entry = curve_figure(df, "sensor.noise_power", "mass_settle_s", infos, ["ahgo"], tmp_path)
+    assert entry.path is None and "never settled" in entry.missing
+    assert not list(tmp_path.iterdir())
