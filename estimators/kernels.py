@@ -45,14 +45,16 @@ from estimators.layouts import (
     Z_L2,
     Z_RHO,
     Z_S,
+    Z_X,
     observer_work,
 )
 from plant._jit import jit
 from plant.kernels import all_finite, fg, fg_dmass
 from plant.layout import Layout
 
-__all__ = ["AHGO_N", "AHGO_STATE", "HGO_N", "HGO_STATE", "HG_CONFIG", "S_GUARD", "ahgo_rhs",
-           "ahgo_step", "ahgo_update", "hgo_rates", "hgo_step", "hgo_update", "work_array"]
+__all__ = ["AHGO_N", "AHGO_STATE", "HGO_N", "HGO_STATE", "HG_CONFIG", "S_GUARD", "ahgo_rates",
+           "ahgo_rhs", "ahgo_step", "ahgo_update", "hgo_rates", "hgo_step", "hgo_update",
+           "work_array"]
 
 #: Division guard for S: only the division is guarded, S itself is never floored (§5.1).
 S_GUARD = 1e-300
@@ -150,14 +152,120 @@ def ahgo_rhs(z, y, u, cfg, p, inject):
 
 
 @jit
+def ahgo_rates(x0, x1, x2, x3, x4, x5, a0, a1, a2, b0, b1, b2, S, rho, y, u, cfg, p, inject):
+    """:func:`ahgo_rhs` on scalars: ``z'`` at ``z = (x0..x5, a0..a2, b0..b2, S, rho)``.
+
+    The arguments and the returned tuple of 14 floats are the entries of ``z`` in the order of
+    :data:`AHGO_STATE` (``X̂``, ``Λ1``, ``Λ2``, ``S``, ``rhô``). Same operations, in the same
+    order, as :func:`ahgo_rhs` (no array), so the result is bitwise the same.
+    """
+    theta, mu, K1, K2 = cfg[C_THETA], cfg[C_MU], cfg[C_K1], cfg[C_K2]
+    psi_sat, vel_sat = cfg[C_PSI_SAT], cfg[C_VEL_SAT]
+    m_lo, m_hi = cfg[C_MASS_MIN], cfg[C_MASS_MAX]
+    psi = _clip(x1, -psi_sat, psi_sat)
+    v0 = _clip(x3, -vel_sat, vel_sat)
+    v1 = _clip(x4, -vel_sat, vel_sat)
+    v2 = _clip(x5, -vel_sat, vel_sat)
+    rc = _clip(rho, m_lo, m_hi)
+    f1, f2, f3, g11, g21, g32 = fg(psi, v0, v1, v2, rc, p)
+    df1, df2, df3, dg11, dg21, dg32 = fg_dmass(psi, v0, v1, v2, rc, p)
+    e0 = 0.0
+    e1 = 0.0
+    e2 = 0.0
+    if inject:
+        e0 = y[0] - x0
+        e1 = y[1] - x1
+        e2 = y[2] - x2
+    inv_s = 1.0 / max(S, S_GUARD)
+    le = a0 * e0 + a1 * e1 + a2 * e2  # Λ1 · e
+    th2 = theta * theta
+    drho = theta * le * inv_s
+    if (rho <= m_lo and drho < 0.0) or (rho >= m_hi and drho > 0.0):
+        drho = 0.0
+    return (x3 + theta * (K1 * e0 + a0 * le * inv_s),
+            x4 + theta * (K1 * e1 + a1 * le * inv_s),
+            x5 + theta * (K1 * e2 + a2 * le * inv_s),
+            f1 + g11 * u[0] + th2 * (K2 * e0 + b0 * le * inv_s),
+            f2 + g21 * u[0] + th2 * (K2 * e1 + b1 * le * inv_s),
+            f3 + g32 * u[1] + th2 * (K2 * e2 + b2 * le * inv_s),
+            theta * (b0 - K1 * a0),
+            theta * (b1 - K1 * a1),
+            theta * (b2 - K1 * a2),
+            -theta * K2 * a0 + (df1 + dg11 * u[0]) / theta,
+            -theta * K2 * a1 + (df2 + dg21 * u[0]) / theta,
+            -theta * K2 * a2 + (df3 + dg32 * u[1]) / theta,
+            -theta * mu * S + theta * (a0 * a0 + a1 * a1 + a2 * a2),
+            drho)
+
+
+@jit
+def _ahgo_rk4(z, y, u, cfg, p, dt, inject):
+    """The RK4 step of :func:`ahgo_step` as a tuple of 14 floats (:data:`AHGO_STATE` order)."""
+    h = 0.5 * dt
+    z0, z1, z2 = z[Z_X], z[Z_X + 1], z[Z_X + 2]
+    z3, z4, z5 = z[Z_X + 3], z[Z_X + 4], z[Z_X + 5]
+    z6, z7, z8 = z[Z_L1], z[Z_L1 + 1], z[Z_L1 + 2]
+    z9, z10, z11 = z[Z_L2], z[Z_L2 + 1], z[Z_L2 + 2]
+    z12, z13 = z[Z_S], z[Z_RHO]
+    (a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13) = ahgo_rates(
+        z0, z1, z2, z3, z4, z5, z6, z7, z8, z9, z10, z11, z12, z13, y, u, cfg, p, inject)
+    (b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11, b12, b13) = ahgo_rates(
+        z0 + h * a0, z1 + h * a1, z2 + h * a2, z3 + h * a3, z4 + h * a4, z5 + h * a5,
+        z6 + h * a6, z7 + h * a7, z8 + h * a8, z9 + h * a9, z10 + h * a10, z11 + h * a11,
+        z12 + h * a12, z13 + h * a13, y, u, cfg, p, inject)
+    (c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11, c12, c13) = ahgo_rates(
+        z0 + h * b0, z1 + h * b1, z2 + h * b2, z3 + h * b3, z4 + h * b4, z5 + h * b5,
+        z6 + h * b6, z7 + h * b7, z8 + h * b8, z9 + h * b9, z10 + h * b10, z11 + h * b11,
+        z12 + h * b12, z13 + h * b13, y, u, cfg, p, inject)
+    (d0, d1, d2, d3, d4, d5, d6, d7, d8, d9, d10, d11, d12, d13) = ahgo_rates(
+        z0 + dt * c0, z1 + dt * c1, z2 + dt * c2, z3 + dt * c3, z4 + dt * c4, z5 + dt * c5,
+        z6 + dt * c6, z7 + dt * c7, z8 + dt * c8, z9 + dt * c9, z10 + dt * c10,
+        z11 + dt * c11, z12 + dt * c12, z13 + dt * c13, y, u, cfg, p, inject)
+    s = dt / 6.0
+    return (z0 + s * (a0 + 2.0 * b0 + 2.0 * c0 + d0),
+            z1 + s * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
+            z2 + s * (a2 + 2.0 * b2 + 2.0 * c2 + d2),
+            z3 + s * (a3 + 2.0 * b3 + 2.0 * c3 + d3),
+            z4 + s * (a4 + 2.0 * b4 + 2.0 * c4 + d4),
+            z5 + s * (a5 + 2.0 * b5 + 2.0 * c5 + d5),
+            z6 + s * (a6 + 2.0 * b6 + 2.0 * c6 + d6),
+            z7 + s * (a7 + 2.0 * b7 + 2.0 * c7 + d7),
+            z8 + s * (a8 + 2.0 * b8 + 2.0 * c8 + d8),
+            z9 + s * (a9 + 2.0 * b9 + 2.0 * c9 + d9),
+            z10 + s * (a10 + 2.0 * b10 + 2.0 * c10 + d10),
+            z11 + s * (a11 + 2.0 * b11 + 2.0 * c11 + d11),
+            z12 + s * (a12 + 2.0 * b12 + 2.0 * c12 + d12),
+            _clip(z13 + s * (a13 + 2.0 * b13 + 2.0 * c13 + d13),
+                  cfg[C_MASS_MIN], cfg[C_MASS_MAX]))
+
+
+@jit
 def ahgo_step(z, y, u, cfg, p, dt, inject):
-    """One RK4 step of the AHGO over ``dt`` with ``y`` and ``u`` held; rhô kept in range."""
-    k1 = ahgo_rhs(z, y, u, cfg, p, inject)
-    k2 = ahgo_rhs(z + 0.5 * dt * k1, y, u, cfg, p, inject)
-    k3 = ahgo_rhs(z + 0.5 * dt * k2, y, u, cfg, p, inject)
-    k4 = ahgo_rhs(z + dt * k3, y, u, cfg, p, inject)
-    zn = z + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    zn[Z_RHO] = _clip(zn[Z_RHO], cfg[C_MASS_MIN], cfg[C_MASS_MAX])
+    """One RK4 step of the AHGO over ``dt`` with ``y`` and ``u`` held; rhô kept in range.
+
+    Written out on scalars with :func:`ahgo_rates` (no temporary arrays), the same operations
+    in the same order as ``k1 = f(z)``, ``k2 = f(z + 0.5 dt k1)``, ``k3 = f(z + 0.5 dt k2)``,
+    ``k4 = f(z + dt k3)``, ``z + (dt/6)(k1 + 2 k2 + 2 k3 + k4)`` on arrays with ``f`` =
+    :func:`ahgo_rhs`, then rhô clipped to ``[mass_min, mass_max]``: bitwise the same result.
+    Returns a new array of shape (14,).
+    """
+    (n0, n1, n2, n3, n4, n5, n6, n7, n8, n9, n10, n11, n12, n13) = _ahgo_rk4(
+        z, y, u, cfg, p, dt, inject)
+    zn = np.empty(AHGO_N)
+    zn[Z_X] = n0
+    zn[Z_X + 1] = n1
+    zn[Z_X + 2] = n2
+    zn[Z_X + 3] = n3
+    zn[Z_X + 4] = n4
+    zn[Z_X + 5] = n5
+    zn[Z_L1] = n6
+    zn[Z_L1 + 1] = n7
+    zn[Z_L1 + 2] = n8
+    zn[Z_L2] = n9
+    zn[Z_L2 + 1] = n10
+    zn[Z_L2 + 2] = n11
+    zn[Z_S] = n12
+    zn[Z_RHO] = n13
     return zn
 
 
@@ -250,14 +358,27 @@ def ahgo_update(w, y, u):
 
     ``y`` is used only if every entry is finite; otherwise the step is prediction only
     (``injected`` is False and the caller counts the missing sample). Same arithmetic as
-    :func:`ahgo_step` on the state block of ``w`` (:data:`estimators.layouts.AHGO_WORK`).
+    :func:`ahgo_step` on the state block of ``w`` (:data:`estimators.layouts.AHGO_WORK`),
+    written into it without a temporary array (the state block is the start of ``w``).
     """
     inject = all_finite(y)
-    zn = ahgo_step(w[0:AHGO_N], y, u, w[AW_CFG:AW_CFG_END], w[AW_P:AW_P_END], w[AW_DT],
-                   inject)
-    for i in range(AHGO_N):
-        w[i] = zn[i]
-    return zn[:HGO_N].copy(), zn[Z_RHO], inject
+    (n0, n1, n2, n3, n4, n5, n6, n7, n8, n9, n10, n11, n12, n13) = _ahgo_rk4(
+        w[0:AHGO_N], y, u, w[AW_CFG:AW_CFG_END], w[AW_P:AW_P_END], w[AW_DT], inject)
+    w[Z_X] = n0
+    w[Z_X + 1] = n1
+    w[Z_X + 2] = n2
+    w[Z_X + 3] = n3
+    w[Z_X + 4] = n4
+    w[Z_X + 5] = n5
+    w[Z_L1] = n6
+    w[Z_L1 + 1] = n7
+    w[Z_L1 + 2] = n8
+    w[Z_L2] = n9
+    w[Z_L2 + 1] = n10
+    w[Z_L2 + 2] = n11
+    w[Z_S] = n12
+    w[Z_RHO] = n13
+    return w[Z_X:Z_X + HGO_N].copy(), n13, inject
 
 
 @jit

@@ -107,11 +107,24 @@ def plant_rhs(X, u, mass, p, dist, t):
 
 
 @jit
+def _dist_i(a, w, phi, t):
+    """``a sin(w t + phi)``, or ``0.0`` without the sine when the amplitude ``a`` is zero."""
+    if a == 0.0:
+        return 0.0
+    return a * math.sin(w * t + phi)
+
+
+@jit
 def disturbance_k(dist, t):
-    """``d(t)`` of §7 as three floats: ``d_i = dist[0, i] sin(dist[1, i] t + dist[2, i])``."""
-    return (dist[0, 0] * math.sin(dist[1, 0] * t + dist[2, 0]),
-            dist[0, 1] * math.sin(dist[1, 1] * t + dist[2, 1]),
-            dist[0, 2] * math.sin(dist[1, 2] * t + dist[2, 2]))
+    """``d(t)`` of §7 as three floats: ``d_i = dist[0, i] sin(dist[1, i] t + dist[2, i])``.
+
+    A channel of zero amplitude is ``0.0`` without its sine (the nominal cases: 9 of the 17
+    sin/cos of a plant step). ``0 sin(.)`` would be a signed zero, so this can change only the
+    sign of an exact zero downstream (``x + 0.0`` against ``x + (-0.0)``), never a value.
+    """
+    return (_dist_i(dist[0, 0], dist[1, 0], dist[2, 0], t),
+            _dist_i(dist[0, 1], dist[1, 1], dist[2, 1], t),
+            _dist_i(dist[0, 2], dist[1, 2], dist[2, 2], t))
 
 
 @jit
