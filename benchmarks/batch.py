@@ -30,14 +30,11 @@ import json
 import os
 import platform
 import shutil
-import subprocess
 import sys
 import time
 import traceback
 from collections.abc import Mapping
 from dataclasses import dataclass
-from datetime import UTC, datetime
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +44,7 @@ from benchmarks.cases import Case, get_case
 from benchmarks.engines import Engine, MapChunk, chunks, open_engine, parse_scheduler
 from benchmarks.metrics import METRICS, compute_metrics
 from benchmarks.plan import Job, Plan
+from benchmarks.provenance import git_commit, machine, now, versions
 from benchmarks.results import (
     COLUMNS,
     KEY,
@@ -59,7 +57,6 @@ from benchmarks.runner import EstimatorSpec, RunResult, simulate
 from benchmarks.series import RunSeries
 from plant.errors import InputError, ResultsError
 
-PACKAGES = ("twsbr-bench", "numpy", "scipy", "pandas", "filterpy", "numba", "matplotlib")
 #: Packages whose source decides the numbers of a run (hashed into every row's ``config``).
 CODE_PACKAGES = ("plant", "estimators", "benchmarks")
 #: Samples of the short and the long timed runs of :func:`warm_up`.
@@ -196,23 +193,8 @@ def _repair(csv_path: Path, expected: dict[Key, str]) -> set[Key]:
     return {_key_of(r) for r in df.itertuples(index=False)}
 
 
-def _git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).resolve().parent, timeout=5, check=True)
-        return out.stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
 
 
-def _versions() -> dict[str, str]:
-    out = {"python": sys.version.split()[0]}
-    for pkg in PACKAGES:
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = "not installed"
-    return out
 
 
 def _write_manifest(out: Path, plan: Plan, started: str, ended: str | None, jobs: int,
@@ -231,14 +213,13 @@ def _write_manifest(out: Path, plan: Plan, started: str, ended: str | None, jobs
                        for k, s in plan.estimator_specs.items() if k in controllers},
         "cases": {c: get_case(c).to_dict() for c in dict.fromkeys(j.case_ref for j in plan.jobs)},
         "rows_planned": plan.n_rows,
-        "versions": _versions(),
-        "git_commit": _git_commit(),
+        "versions": versions(),
+        "git_commit": git_commit(),
         "started": previous.get("started", started),
         "sessions": [*previous.get("sessions", []), {"started": started, "ended": ended,
                                                        "jobs": jobs, "engine": engine}],
         "ended": ended,
-        "machine": {"platform": platform.platform(), "processor": platform.processor(),
-                    "machine": platform.machine(), "cpu_count": os.cpu_count()},
+        "machine": machine(),
     }
     if previous.get("sessions") and previous["sessions"][-1].get("started") == started:
         manifest["sessions"] = [*previous["sessions"][:-1], manifest["sessions"][-1]]
@@ -247,8 +228,6 @@ def _write_manifest(out: Path, plan: Plan, started: str, ended: str | None, jobs
     os.replace(tmp, path)
 
 
-def _now() -> str:
-    return datetime.now(UTC).isoformat(timespec="seconds")
 
 
 def _kind(job: Job) -> tuple[str, str, tuple[str, ...]]:
@@ -430,7 +409,7 @@ def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: 
                for job in plan.jobs for spec in job.specs}
     done = _repair(csv_path, configs)
     todo = [j for j in plan.jobs if not all(k in done for k in j.keys())]
-    started = _now()
+    started = now()
     engine_name = scheduler or "local"
     workers = engine_spec.workers
     if todo:
@@ -442,7 +421,7 @@ def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: 
             _run_jobs(engine, todo, runner, configs, done, out, progress)
     df = _sorted(read_results(csv_path), plan)
     write_results(df, csv_path)
-    _write_manifest(out, plan, started, _now(), workers, engine_name)
+    _write_manifest(out, plan, started, now(), workers, engine_name)
     return df
 
 

@@ -16,8 +16,6 @@ import dataclasses
 import json
 import math
 import os
-import platform
-import subprocess
 import sys
 import time
 import traceback
@@ -25,7 +23,6 @@ from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +31,7 @@ import numpy as np
 from benchmarks.engines import EngineSpec, open_engine, parse_scheduler
 from benchmarks.expand import SweepRun, axis_values, expand
 from benchmarks.metrics import METRICS, compute_metrics
+from benchmarks.provenance import git_commit, machine, now, versions
 from benchmarks.runner import simulate
 from benchmarks.series import RunSeries
 from benchmarks.store import FORMAT, KIND, SweepStore, shard_schema
@@ -50,8 +48,6 @@ COST_TABLE: dict[str, float] = {"ahgo": 0.015, "hgo": 0.014, "oracle": 0.015, "e
 #: Cost of an estimator missing from :data:`COST_TABLE` (s per simulated second).
 DEFAULT_COST = 0.05
 #: Packages whose versions the manifest records.
-PACKAGES = ("twsbr-bench", "numpy", "scipy", "pandas", "pyarrow", "numba", "filterpy",
-            "matplotlib", "dask", "distributed")
 
 
 @dataclass(frozen=True)
@@ -239,27 +235,10 @@ class SweepOutcome:
     table: Path
 
 
-def _now() -> str:
-    return datetime.now(UTC).isoformat(timespec="seconds")
 
 
-def _versions() -> dict[str, str]:
-    out = {"python": sys.version.split()[0]}
-    for pkg in PACKAGES:
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = "not installed"
-    return out
 
 
-def _git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).resolve().parent, timeout=5, check=True)
-        return out.stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
 
 
 def manifest(sweep: Sweep, runs: Sequence[SweepRun], types: Mapping[str, str], code: str,
@@ -300,9 +279,8 @@ def manifest(sweep: Sweep, runs: Sequence[SweepRun], types: Mapping[str, str], c
         "report": {"metrics": list(sweep.report_metrics)},
         "runs_planned": len(runs),
         "runs_per_estimator": dict(Counter(r.label for r in runs)),
-        "code_hash": code, "versions": _versions(), "git_commit": _git_commit(),
-        "machine": {"platform": platform.platform(), "processor": platform.processor(),
-                    "machine": platform.machine(), "cpu_count": os.cpu_count()},
+        "code_hash": code, "versions": versions(), "git_commit": git_commit(),
+        "machine": machine(),
         "started": previous.get("started", started), "ended": ended, "sessions": sessions,
     }
 
@@ -375,7 +353,7 @@ def run_sweep(sweep: Sweep, out: str | Path, *, jobs: int | None = None,
     todo = [r for r in runs if r.key not in scan.keys]
     workers = engine.workers or 8
     tasks = make_tasks(todo, workers)
-    started = _now()
+    started = now()
     previous = store.read_manifest()
     store.write_manifest(manifest(sweep, runs, types, code, engine, started, None, 0,
                                   previous))
@@ -409,7 +387,7 @@ def run_sweep(sweep: Sweep, out: str | Path, *, jobs: int | None = None,
         if bar is not None:
             bar.close()
         previous = store.read_manifest()
-        store.write_manifest(manifest(sweep, runs, types, code, engine, started, _now(), ran,
+        store.write_manifest(manifest(sweep, runs, types, code, engine, started, now(), ran,
                                       previous))
     final = store.scan(move_aside=False, required=list(types))
     status = _status_counts(store, final)
