@@ -249,24 +249,16 @@ def ahgo_step(z, y, u, cfg, p, dt, inject):
     :func:`ahgo_rhs`, then rhô clipped to ``[mass_min, mass_max]``: bitwise the same result.
     Returns a new array of shape (14,).
     """
-    (n0, n1, n2, n3, n4, n5, n6, n7, n8, n9, n10, n11, n12, n13) = _ahgo_rk4(
-        z, y, u, cfg, p, dt, inject)
     zn = np.empty(AHGO_N)
-    zn[Z_X] = n0
-    zn[Z_X + 1] = n1
-    zn[Z_X + 2] = n2
-    zn[Z_X + 3] = n3
-    zn[Z_X + 4] = n4
-    zn[Z_X + 5] = n5
-    zn[Z_L1] = n6
-    zn[Z_L1 + 1] = n7
-    zn[Z_L1 + 2] = n8
-    zn[Z_L2] = n9
-    zn[Z_L2 + 1] = n10
-    zn[Z_L2 + 2] = n11
-    zn[Z_S] = n12
-    zn[Z_RHO] = n13
+    _store_state(zn, _ahgo_rk4(z, y, u, cfg, p, dt, inject))
     return zn
+
+
+@jit
+def _store_state(dst, values):
+    """Write the 14 floats of :func:`_ahgo_rk4` into ``dst[0:AHGO_N]`` (the AHGO state layout)."""
+    for i in range(AHGO_N):
+        dst[i] = values[i]
 
 
 @jit
@@ -362,23 +354,9 @@ def ahgo_update(w, y, u):
     written into it without a temporary array (the state block is the start of ``w``).
     """
     inject = all_finite(y)
-    (n0, n1, n2, n3, n4, n5, n6, n7, n8, n9, n10, n11, n12, n13) = _ahgo_rk4(
-        w[0:AHGO_N], y, u, w[AW_CFG:AW_CFG_END], w[AW_P:AW_P_END], w[AW_DT], inject)
-    w[Z_X] = n0
-    w[Z_X + 1] = n1
-    w[Z_X + 2] = n2
-    w[Z_X + 3] = n3
-    w[Z_X + 4] = n4
-    w[Z_X + 5] = n5
-    w[Z_L1] = n6
-    w[Z_L1 + 1] = n7
-    w[Z_L1 + 2] = n8
-    w[Z_L2] = n9
-    w[Z_L2 + 1] = n10
-    w[Z_L2 + 2] = n11
-    w[Z_S] = n12
-    w[Z_RHO] = n13
-    return w[Z_X:Z_X + HGO_N].copy(), n13, inject
+    _store_state(w, _ahgo_rk4(w[0:AHGO_N], y, u, w[AW_CFG:AW_CFG_END], w[AW_P:AW_P_END],
+                              w[AW_DT], inject))
+    return w[Z_X:Z_X + HGO_N].copy(), w[Z_RHO], inject
 
 
 @jit
