@@ -41,7 +41,7 @@ from typing import Any
 import pandas as pd
 
 from benchmarks.cases import Case, get_case
-from benchmarks.engines import Engine, MapChunk, chunks, open_engine, parse_scheduler
+from benchmarks.engines import Engine, MapChunk, chunks, open_engine, run_options
 from benchmarks.metrics import METRICS, compute_metrics
 from benchmarks.plan import Job, Plan
 from benchmarks.provenance import git_commit, machine, now, versions
@@ -55,7 +55,7 @@ from benchmarks.results import (
 )
 from benchmarks.runner import EstimatorSpec, RunResult, simulate
 from benchmarks.series import RunSeries
-from plant.errors import InputError, ResultsError
+from plant.errors import ResultsError
 
 #: Packages whose source decides the numbers of a run (hashed into every row's ``config``).
 CODE_PACKAGES = ("plant", "estimators", "benchmarks")
@@ -390,12 +390,7 @@ def run_plan(plan: Plan, out: str | Path, *, jobs: int | None = None, progress: 
     :class:`~plant.errors.InputError` for a scheduler that cannot be reached.
     """
     out = Path(out)
-    try:
-        engine_spec = parse_scheduler(scheduler, jobs)
-    except InputError as exc:
-        raise ResultsError(str(exc), key=exc.key, value=exc.value) from None
-    if series_every < 0:
-        raise ResultsError(f"--series-every must be >= 0 (0: no series), got {series_every}")
+    engine_spec = run_options(scheduler, jobs, series_every)
     if out.exists() and not out.is_dir():
         raise ResultsError(f"--out {out} is a file, not a folder")
     csv_path = out / "results.csv"

@@ -29,7 +29,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
-from plant.errors import InputError
+from plant.errors import InputError, ResultsError
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -144,6 +144,25 @@ class MapChunk(Generic[T, R]):
     def __call__(self, group: Sequence[T]) -> list[R]:
         """``[fn(item) for item in group]``."""
         return [self.fn(item) for item in group]
+
+
+def run_options(scheduler: str | None, jobs: int | None, series_every: int) -> EngineSpec:
+    """Check the options every batch and sweep takes; return the engine of ``--scheduler``.
+
+    Raises
+    ------
+    plant.errors.ResultsError
+        Naming the option and the value, for a bad ``--scheduler``, ``--jobs`` or a negative
+        ``--series-every``.
+    """
+    try:
+        spec = parse_scheduler(scheduler, jobs)
+    except InputError as exc:
+        raise ResultsError(str(exc), key=exc.key, value=exc.value) from None
+    if series_every < 0:
+        raise ResultsError(f"--series-every must be >= 0 (0: no series), got {series_every}",
+                           key="series_every", value=series_every)
+    return spec
 
 
 class Engine(ABC):

@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.engines import EngineSpec, open_engine, parse_scheduler
+from benchmarks.engines import EngineSpec, open_engine, run_options
 from benchmarks.expand import SweepRun, axis_values, expand
 from benchmarks.metrics import METRICS, compute_metrics
 from benchmarks.provenance import git_commit, machine, now, versions
@@ -36,7 +36,7 @@ from benchmarks.runner import simulate
 from benchmarks.series import RunSeries
 from benchmarks.store import FORMAT, KIND, SweepStore, shard_schema
 from benchmarks.sweepfile import Sweep
-from plant.errors import InputError, ResultsError
+from plant.errors import ResultsError
 
 #: Wall time a task aims at (s): long enough to amortise the overhead of a task, short
 #: enough that a kill loses little and the progress bar moves.
@@ -329,12 +329,7 @@ def run_sweep(sweep: Sweep, out: str | Path, *, jobs: int | None = None,
         rows in ``out`` that are not runs of this sweep (other settings, other code or another
         sweep file: ``fresh=True`` or a new ``out``).
     """
-    try:
-        engine = parse_scheduler(scheduler, jobs)
-    except InputError as exc:
-        raise ResultsError(str(exc), key=exc.key, value=exc.value) from None
-    if series_every < 0:
-        raise ResultsError(f"--series-every must be >= 0 (0: no series), got {series_every}")
+    engine = run_options(scheduler, jobs, series_every)
     if runs is None or code is None:
         runs, code = plan_sweep(sweep)
     store = SweepStore(out)
